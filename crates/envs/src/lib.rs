@@ -1,1 +1,21 @@
-//! placeholder
+//! Gymnasium-compatible MuJoCo locomotion environments (Hopper, HalfCheetah, Walker2d, Ant; v4
+//! semantics, bit-identical to Gymnasium on MuJoCo 2.2.2) and the [`Env`] trait they implement.
+//!
+//! ```no_run
+//! let mut env = envs::make("Hopper", &envs::EnvOptions::default()).unwrap();
+//! let obs = env.reset(Some(0));
+//! let step = env.step(&vec![0.0; env.act_dim()]).unwrap();
+//! # let _ = (obs, step);
+//! ```
+
+mod env;
+pub mod gymref;
+pub mod models;
+pub mod numpy;
+mod registry;
+pub mod sim;
+pub mod tasks;
+
+pub use env::{Env, EnvError, EnvSnapshot, RewardComponents, Step, check_action, check_state};
+pub use registry::{ENV_NAMES, EnvOptions, build, canonical_name, make, make_from_file};
+pub use sim::{MAX_EPISODE_STEPS, MujocoEnv};

@@ -1,0 +1,94 @@
+//! `make`: build an env by name.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use mujoco_sys::Model;
+
+use crate::env::{Env, EnvError};
+use crate::models;
+use crate::sim::MujocoEnv;
+use crate::tasks::hopper::{self, Hopper};
+
+/// The registered names (each also accepted with a `-v4` suffix).
+pub const ENV_NAMES: [&str; 4] = ["Hopper", "HalfCheetah", "Walker2d", "Ant"];
+
+/// Options shared by the registry's envs.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EnvOptions {
+    /// Ant only: the 111-dim observation with clipped contact forces and the contact cost
+    /// (Gymnasium's `use_contact_forces=True`, the v2 layout). `false`: the 27-dim v4 default.
+    pub ant_contact_forces: bool,
+    /// Gymnasium's `terminate_when_unhealthy` (Hopper, Walker2d, Ant).
+    pub terminate_when_unhealthy: bool,
+}
+
+impl Default for EnvOptions {
+    fn default() -> Self {
+        EnvOptions {
+            ant_contact_forces: true,
+            terminate_when_unhealthy: true,
+        }
+    }
+}
+
+/// The base name (`"Hopper"`) of `name`, which may carry a `-v4` suffix.
+pub fn canonical_name(name: &str) -> Result<&'static str, EnvError> {
+    let base = name.strip_suffix("-v4").unwrap_or(name);
+    ENV_NAMES
+        .iter()
+        .copied()
+        .find(|n| *n == base)
+        .ok_or_else(|| EnvError::UnknownEnv {
+            name: name.to_string(),
+        })
+}
+
+/// Builds `name` ("Hopper", "Hopper-v4", "HalfCheetah", "Walker2d", "Ant") from the embedded model.
+pub fn make(name: &str, opts: &EnvOptions) -> Result<Box<dyn Env>, EnvError> {
+    let base = canonical_name(name)?;
+    let xml = models::xml(base);
+    let model = Model::from_xml_str(&format!("{}.xml", models::file_stem(base)), xml).map_err(
+        |source| EnvError::Model {
+            env: format!("{base}-v4"),
+            source,
+        },
+    )?;
+    build(base, Arc::new(model), opts)
+}
+
+/// Builds `name` with the model compiled from an MJCF file instead of the embedded one.
+pub fn make_from_file(
+    name: &str,
+    path: &Path,
+    opts: &EnvOptions,
+) -> Result<Box<dyn Env>, EnvError> {
+    let base = canonical_name(name)?;
+    let model = Model::from_file(path).map_err(|source| EnvError::Model {
+        env: format!("{base}-v4"),
+        source,
+    })?;
+    build(base, Arc::new(model), opts)
+}
+
+/// Builds `name` on an already compiled (possibly shared) model.
+pub fn build(base: &str, model: Arc<Model>, opts: &EnvOptions) -> Result<Box<dyn Env>, EnvError> {
+    let base = canonical_name(base)?;
+    let id = format!("{base}-v4");
+    let term = opts.terminate_when_unhealthy;
+    Ok(match base {
+        "Hopper" => Box::new(MujocoEnv::new(
+            &id,
+            model,
+            Hopper,
+            hopper::FRAME_SKIP,
+            term,
+        )?),
+        _ => {
+            return Err(EnvError::UnknownEnv {
+                name: base.to_string(),
+            });
+        }
+    })
+}
