@@ -5,6 +5,13 @@
 /// Hopper (`assets/mjcf/hopper.xml`).
 pub const HOPPER: &str = include_str!("../../../assets/mjcf/hopper.xml");
 
+/// HalfCheetah (`assets/mjcf/half_cheetah.xml`).
+pub const HALF_CHEETAH: &str = include_str!("../../../assets/mjcf/half_cheetah.xml");
+/// Walker2d (`assets/mjcf/walker2d.xml`).
+pub const WALKER2D: &str = include_str!("../../../assets/mjcf/walker2d.xml");
+/// Ant (`assets/mjcf/ant.xml`).
+pub const ANT: &str = include_str!("../../../assets/mjcf/ant.xml");
+
 /// The file stem of an env's model in `assets/mjcf` (e.g. `half_cheetah`).
 pub fn file_stem(base: &str) -> &'static str {
     match base {
@@ -17,6 +24,10 @@ pub fn file_stem(base: &str) -> &'static str {
 
 /// The embedded MJCF text for a canonical env name.
 pub fn xml(base: &str) -> &'static str {
-    let _ = base;
-    HOPPER
+    match base {
+        "HalfCheetah" => HALF_CHEETAH,
+        "Walker2d" => WALKER2D,
+        "Ant" => ANT,
+        _ => HOPPER,
+    }
 }

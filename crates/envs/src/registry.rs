@@ -8,7 +8,10 @@ use mujoco_sys::Model;
 use crate::env::{Env, EnvError};
 use crate::models;
 use crate::sim::MujocoEnv;
+use crate::tasks::ant::{self, Ant};
+use crate::tasks::half_cheetah::{self, HalfCheetah};
 use crate::tasks::hopper::{self, Hopper};
+use crate::tasks::walker2d::{self, Walker2d};
 
 /// The registered names (each also accepted with a `-v4` suffix).
 pub const ENV_NAMES: [&str; 4] = ["Hopper", "HalfCheetah", "Walker2d", "Ant"];
@@ -85,10 +88,28 @@ pub fn build(base: &str, model: Arc<Model>, opts: &EnvOptions) -> Result<Box<dyn
             hopper::FRAME_SKIP,
             term,
         )?),
+        "Walker2d" => Box::new(MujocoEnv::new(
+            &id,
+            model,
+            Walker2d,
+            walker2d::FRAME_SKIP,
+            term,
+        )?),
+        // HalfCheetah never terminates; the option does not apply.
+        "HalfCheetah" => Box::new(MujocoEnv::new(
+            &id,
+            model,
+            HalfCheetah,
+            half_cheetah::FRAME_SKIP,
+            true,
+        )?),
         _ => {
-            return Err(EnvError::UnknownEnv {
-                name: base.to_string(),
-            });
+            let task =
+                Ant::new(&model, opts.ant_contact_forces).ok_or_else(|| EnvError::Unsupported {
+                    env: id.clone(),
+                    what: "a model without a body named 'torso'",
+                })?;
+            Box::new(MujocoEnv::new(&id, model, task, ant::FRAME_SKIP, term)?)
         }
     })
 }

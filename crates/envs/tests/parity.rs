@@ -93,4 +93,13 @@ golden! {
     hopper_random_noterm => "Hopper-random-noterm.json",
     hopper_random_episode => "Hopper-random-episode.json",
     hopper_expert => "Hopper-expert.json",
+    half_cheetah_random_noterm => "HalfCheetah-random-noterm.json",
+    half_cheetah_random_episode => "HalfCheetah-random-episode.json",
+    half_cheetah_expert => "HalfCheetah-expert.json",
+    walker2d_random_noterm => "Walker2d-random-noterm.json",
+    walker2d_random_episode => "Walker2d-random-episode.json",
+    walker2d_expert => "Walker2d-expert.json",
+    ant_random_noterm => "Ant-random-noterm.json",
+    ant_random_episode => "Ant-random-episode.json",
+    ant_expert => "Ant-expert.json",
 }

@@ -1,7 +1,7 @@
 //! snapshot()/restore() is exact: a fresh env restored mid-episode and fed the same actions
 //! produces bit-identical steps to the env that was never interrupted.
 
-use envs::{Env, EnvOptions, make};
+use envs::{ENV_NAMES, EnvOptions, make};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -54,7 +54,7 @@ fn check(name: &str) {
 
 #[test]
 fn restore_is_exact_for_every_env() {
-    for name in ["Hopper"] {
+    for name in ENV_NAMES {
         check(name);
     }
 }
