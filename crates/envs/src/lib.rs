@@ -9,6 +9,7 @@
 //! ```
 
 mod env;
+pub mod expert;
 pub mod gymref;
 pub mod models;
 pub mod numpy;
