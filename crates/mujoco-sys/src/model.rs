@@ -79,13 +79,8 @@ impl Model {
     pub fn from_file(path: impl AsRef<Path>) -> Result<Model, MjError> {
         let path = path.as_ref();
         let shown = path.display().to_string();
-        if !path.is_file() {
-            return Err(MjError::Load {
-                path: shown,
-                message: "file not found".into(),
-            });
-        }
-        let c = CString::new(shown.clone())
+        // The OS bytes, not the (lossy) display form, so that any path the OS accepts works.
+        let c = CString::new(std::os::unix::ffi::OsStrExt::as_bytes(path.as_os_str()))
             .map_err(|_| MjError::Invalid(format!("path {shown:?} contains a NUL byte")))?;
         Self::load(&c, None, &shown)
     }
