@@ -66,6 +66,12 @@ impl Data {
         &self.model
     }
 
+    /// The raw data, for direct FFI calls (e.g. a benchmark's plain `mj_step`). Using it is
+    /// `unsafe`; while it is in use, no other method of this `Data` may be called.
+    pub fn as_mut_ptr(&mut self) -> *mut raw::mjData {
+        self.ptr.as_ptr()
+    }
+
     fn d(&self) -> &raw::mjData {
         // SAFETY: valid for self's lifetime.
         unsafe { self.ptr.as_ref() }
