@@ -1,1 +1,33 @@
-//! placeholder
+//! sparsedice-core: the learning half of sparsedice.
+//!
+//! Networks on faer (f32, row vectors `y = x·W + b`), the tanh-Gaussian actor, Adam, target
+//! networks, and the BC / ValueDICE / SparseDice updates with hand-written backprop (double
+//! backprop for the gradient penalty). The update math is generic over the float type so the
+//! finite-difference checks run the very same code in f64.
+//!
+//! Entry point: [`Learner`]. The exact math is in `valuedice.rs`, `sparsedice.rs`, `bc.rs`,
+//! and the stacked passes in `shard.rs`.
+
+pub mod actor;
+pub mod bc;
+pub mod case;
+pub mod config;
+pub mod engine;
+pub mod error;
+pub mod learner;
+pub mod linalg;
+pub mod nn;
+pub mod npz;
+pub mod optim;
+pub mod plan;
+pub mod real;
+pub mod shard;
+pub mod sparsedice;
+pub mod valuedice;
+
+pub use actor::Actor;
+pub use config::{Algo, BatchNorm, ContrastActions, HyperParams, SparseDiceWeights};
+pub use error::CoreError;
+pub use learner::{Batch, Learner, UpdateStats};
+pub use nn::Mlp;
+pub use plan::{SD_TERM_NAMES, Terms};

@@ -1,0 +1,234 @@
+//! Learner configuration: the algorithm and its hyper-parameters.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::CoreError;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algo {
+    /// Behaviour cloning: maximum likelihood of expert actions.
+    Bc,
+    /// ValueDICE (Kostrikov et al., 2020).
+    #[serde(rename = "valuedice")]
+    ValueDice,
+    /// ValueDICE + the SparseDice regularisers and a sigmoid on ν.
+    #[serde(rename = "sparsedice")]
+    SparseDice,
+}
+
+impl Algo {
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Bc => "bc",
+            Algo::ValueDice => "valuedice",
+            Algo::SparseDice => "sparsedice",
+        }
+    }
+}
+
+/// The weights of the seven SparseDice terms (0 disables a term). Only used by `sparsedice`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SparseDiceWeights {
+    /// 1. `mean max(0, ν(s*, ã) − ν_t(s*, a*))` (ν).
+    pub expert_contrastive: f64,
+    /// 2. `mean max(0, ν(s, a″) − ν_t(s, a_t))`, `a_t ~ π_t`, `a″ ~ U(box)` (ν).
+    pub rb_contrastive: f64,
+    /// 3. `mean max(0, ν(s, a_re) − μ_D)`, `a_re ~ π` (ν and π).
+    pub rb_expert: f64,
+    /// 4. `mean (ν(s*, a*) − μ_D)²` (ν).
+    pub expert_mean: f64,
+    /// 5. `mean (ν(s, a) − [(1−γ)μ_D + γ ν_t(s′, a_b)])²` (ν).
+    pub bellman: f64,
+    /// 6. `mean ‖a_bc − a*‖²`, `a_bc ~ π(·|s*)` (π).
+    pub bc: f64,
+    /// 7. `mean ‖a_si − a‖²`, `a_si ~ π(·|s)` (π).
+    pub self_imitation: f64,
+}
+
+impl Default for SparseDiceWeights {
+    /// All seven on with weight 1 (the paper gives no weights; the ablation picks them).
+    fn default() -> Self {
+        SparseDiceWeights {
+            expert_contrastive: 1.0,
+            rb_contrastive: 1.0,
+            rb_expert: 1.0,
+            expert_mean: 1.0,
+            bellman: 1.0,
+            bc: 1.0,
+            self_imitation: 1.0,
+        }
+    }
+}
+
+impl SparseDiceWeights {
+    pub fn zero() -> Self {
+        SparseDiceWeights {
+            expert_contrastive: 0.0,
+            rb_contrastive: 0.0,
+            rb_expert: 0.0,
+            expert_mean: 0.0,
+            bellman: 0.0,
+            bc: 0.0,
+            self_imitation: 0.0,
+        }
+    }
+    /// In the paper's order 1..7.
+    pub fn as_array(&self) -> [f64; 7] {
+        [
+            self.expert_contrastive,
+            self.rb_contrastive,
+            self.rb_expert,
+            self.expert_mean,
+            self.bellman,
+            self.bc,
+            self.self_imitation,
+        ]
+    }
+}
+
+/// Where term 1's contrast actions ã come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ContrastActions {
+    /// Expert actions drawn at random from the dataset (the paper's text; `Batch::expert_contrast_a`).
+    Expert,
+    /// Uniform in the action box [−1, 1]^A (the paper's formula), drawn by the learner.
+    Uniform,
+}
+
+/// Batch normalisation variants of ν (the paper's Fig. 2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BatchNorm {
+    None,
+    /// After both hidden dense layers, before the ReLU.
+    Hidden,
+    /// On the last hidden activations, right before the output layer.
+    Output,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HyperParams {
+    pub gamma: f64,
+    /// Replay regularisation α of ValueDICE.
+    pub alpha: f64,
+    pub gp_weight: f64,
+    pub orth_weight: f64,
+    pub nu_lr: f64,
+    pub pi_lr: f64,
+    pub adam_beta1: f64,
+    pub adam_beta2: f64,
+    /// Keras' default (1e-7), added to the uncorrected √v (see [`crate::optim::Adam`]).
+    pub adam_eps: f64,
+    pub hidden: usize,
+    pub log_std_min: f64,
+    pub log_std_max: f64,
+    /// Polyak rate of the SparseDice target networks (1 = hard copy every update).
+    pub tau: f64,
+    /// Sigmoid on ν's output; `None` = on for SparseDice, off otherwise.
+    pub nu_sigmoid: Option<bool>,
+    pub weights: SparseDiceWeights,
+    pub contrast_actions: ContrastActions,
+    pub batch_norm: BatchNorm,
+    /// Reuse actor samples where the states coincide (`a_b` = a′_R, `a_bc` = a0, `a_si` = a_re),
+    /// like the reference's `--share-eps`: fewer forward passes, same expectations.
+    pub share_samples: bool,
+    /// BC: expert actions are clamped into `[−1 + c, 1 − c]` before `atanh`.
+    pub bc_clip: f64,
+    /// Threads one update is split over (1 or 2 make sense here; results are bitwise
+    /// reproducible for a fixed thread count, and differ in the last bits between counts).
+    pub threads: usize,
+}
+
+impl Default for HyperParams {
+    fn default() -> Self {
+        HyperParams {
+            gamma: 0.99,
+            alpha: 0.1,
+            gp_weight: 10.0,
+            orth_weight: 1e-4,
+            nu_lr: 1e-3,
+            pi_lr: 1e-5,
+            adam_beta1: 0.9,
+            adam_beta2: 0.999,
+            adam_eps: 1e-7,
+            hidden: 256,
+            log_std_min: -5.0,
+            log_std_max: 2.0,
+            tau: 0.005,
+            nu_sigmoid: None,
+            weights: SparseDiceWeights::default(),
+            contrast_actions: ContrastActions::Expert,
+            batch_norm: BatchNorm::None,
+            share_samples: true,
+            bc_clip: 1e-6,
+            threads: 1,
+        }
+    }
+}
+
+impl HyperParams {
+    /// The sigmoid setting this algorithm runs with.
+    pub fn sigmoid(&self, algo: Algo) -> bool {
+        self.nu_sigmoid.unwrap_or(algo == Algo::SparseDice)
+    }
+
+    /// The SparseDice weights in effect (all zero unless the algorithm is SparseDice).
+    pub fn effective_weights(&self, algo: Algo) -> SparseDiceWeights {
+        if algo == Algo::SparseDice { self.weights } else { SparseDiceWeights::zero() }
+    }
+
+    pub fn validate(&self) -> Result<(), CoreError> {
+        let bad = |field: &'static str, why: String| Err(CoreError::Config { field, why });
+        let finite = [
+            ("gamma", self.gamma),
+            ("alpha", self.alpha),
+            ("gp_weight", self.gp_weight),
+            ("orth_weight", self.orth_weight),
+            ("nu_lr", self.nu_lr),
+            ("pi_lr", self.pi_lr),
+            ("adam_eps", self.adam_eps),
+            ("log_std_min", self.log_std_min),
+            ("log_std_max", self.log_std_max),
+            ("tau", self.tau),
+        ];
+        for (f, v) in finite {
+            if !v.is_finite() {
+                return bad(f, format!("must be finite, got {v}"));
+            }
+        }
+        for (i, w) in self.weights.as_array().iter().enumerate() {
+            if !w.is_finite() {
+                return bad("weights", format!("term {} weight is {w}", i + 1));
+            }
+        }
+        if !(0.0..1.0).contains(&self.gamma) {
+            return bad("gamma", format!("must be in [0, 1), got {}", self.gamma));
+        }
+        if !(0.0..=1.0).contains(&self.alpha) {
+            return bad("alpha", format!("must be in [0, 1], got {}", self.alpha));
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return bad("tau", format!("must be in (0, 1], got {}", self.tau));
+        }
+        if self.hidden == 0 {
+            return bad("hidden", "must be ≥ 1".into());
+        }
+        if self.log_std_min >= self.log_std_max {
+            return bad("log_std_min", "must be below log_std_max".into());
+        }
+        if !(0.0..1.0).contains(&self.adam_beta1) || !(0.0..1.0).contains(&self.adam_beta2) {
+            return bad("adam_beta1", "betas must be in [0, 1)".into());
+        }
+        if !(self.bc_clip > 0.0 && self.bc_clip < 1.0) {
+            return bad("bc_clip", format!("must be in (0, 1), got {}", self.bc_clip));
+        }
+        if self.threads == 0 || self.threads > 64 {
+            return bad("threads", format!("must be in 1..=64, got {}", self.threads));
+        }
+        Ok(())
+    }
+}

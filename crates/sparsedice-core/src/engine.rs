@@ -1,0 +1,193 @@
+//! One ValueDICE / SparseDice update over shards: phase 1 on every shard (in parallel),
+//! the batch-wide reductions (term values, softmax normaliser, μ_D) serially in global row
+//! order, phase 2 on every shard, then the shards' partial gradients summed in shard order.
+//!
+//! Term values are therefore bitwise independent of the shard count; gradients differ between
+//! shard counts only by float summation order.
+
+use crate::nn::Mlp;
+use crate::plan::{Coefs, Plan, Sample, Terms};
+use crate::real::Real;
+use crate::shard::{Globals, Inputs, Nets, Shard};
+use crate::{sparsedice, valuedice};
+
+#[derive(Clone, Debug)]
+pub struct Engine<T> {
+    pub plan: Plan,
+    pub batch: usize,
+    pub shards: Vec<Shard<T>>,
+    /// Gathered per-row values in global order: ν blocks `[count·B]`, ν_t blocks, GP norms,
+    /// and the term-6/7 actions `[B·A]`.
+    gv: Vec<T>,
+    gtv: Vec<T>,
+    gnorm: Vec<T>,
+    gbc: Vec<T>,
+    gsi: Vec<T>,
+    pub globals: Globals<T>,
+}
+
+fn run_all<T: Real, F: Fn(usize, &mut Shard<T>) -> T + Sync>(shards: &mut [Shard<T>], f: F) -> Vec<T> {
+    if shards.len() == 1 {
+        return vec![f(0, &mut shards[0])];
+    }
+    std::thread::scope(|scope| {
+        let f = &f;
+        let (first, rest) = shards.split_at_mut(1);
+        let handles: Vec<_> =
+            rest.iter_mut().enumerate().map(|(i, sh)| scope.spawn(move || f(i + 1, sh))).collect();
+        let mut out = vec![f(0, &mut first[0])];
+        for hd in handles {
+            // A panic in a worker is a bug in this crate; propagate it unchanged.
+            out.push(hd.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
+        }
+        out
+    })
+}
+
+impl<T: Real> Engine<T> {
+    pub fn new(plan: Plan, batch: usize, threads: usize) -> Self {
+        let t = threads.clamp(1, batch.max(1));
+        let shards = (0..t)
+            .map(|k| {
+                let (r0, r1) = (k * batch / t, (k + 1) * batch / t);
+                Shard::new(&plan, r1 - r0, r0)
+            })
+            .collect();
+        let z = T::lit(0.0);
+        Engine {
+            gv: vec![z; plan.nu.count * batch],
+            gtv: vec![z; plan.tgt.count * batch],
+            gnorm: vec![z; 2 * batch],
+            gbc: vec![z; batch * plan.act],
+            gsi: vec![z; batch * plan.act],
+            plan,
+            batch,
+            shards,
+            globals: Globals::default(),
+        }
+    }
+
+    /// Phase 1 and the reductions: returns every term's value except `orth_reg` (phase 2).
+    pub fn forward(&mut self, nets: &Nets<'_, T>, inp: &Inputs<'_, T>) -> Terms {
+        let plan = &self.plan;
+        run_all(&mut self.shards, |_, sh| {
+            sh.forward(plan, nets, inp);
+            T::lit(0.0)
+        });
+        self.gather();
+        self.values(inp)
+    }
+
+    fn gather(&mut self) {
+        let (bt, a) = (self.batch, self.plan.act);
+        for sh in &self.shards {
+            let (b, r0) = (sh.b, sh.r0);
+            for k in 0..self.plan.nu.count {
+                self.gv[k * bt + r0..k * bt + r0 + b].copy_from_slice(&sh.v[k * b..(k + 1) * b]);
+            }
+            for k in 0..self.plan.tgt.count {
+                self.gtv[k * bt + r0..k * bt + r0 + b].copy_from_slice(&sh.tv[k * b..(k + 1) * b]);
+            }
+            for half in 0..2 {
+                self.gnorm[half * bt + r0..half * bt + r0 + b].copy_from_slice(&sh.gp_norm[half * b..(half + 1) * b]);
+            }
+            if let Some(x) = sh.act_of(&self.plan, Sample::Bc) {
+                self.gbc[r0 * a..(r0 + b) * a].copy_from_slice(x);
+            }
+            if let Some(x) = sh.act_of(&self.plan, Sample::SelfImit) {
+                self.gsi[r0 * a..(r0 + b) * a].copy_from_slice(x);
+            }
+        }
+    }
+
+    /// Global block `k` of the gathered ν values.
+    pub fn nu_values(&self, k: usize) -> &[T] {
+        &self.gv[k * self.batch..(k + 1) * self.batch]
+    }
+    pub fn tgt_values(&self, k: usize) -> &[T] {
+        &self.gtv[k * self.batch..(k + 1) * self.batch]
+    }
+    pub fn gp_norms(&self) -> &[T] {
+        &self.gnorm
+    }
+
+    fn values(&mut self, inp: &Inputs<'_, T>) -> Terms {
+        let p = &self.plan;
+        let nb = p.nu;
+        let g = |k: usize| &self.gv[k * self.batch..(k + 1) * self.batch];
+        let dice = valuedice::values(g(nb.e), g(nb.next_e), g(nb.init), g(nb.r), g(nb.next_r), p.gamma, p.alpha);
+        let gp = valuedice::gp_value(&self.gnorm);
+        let mut t = Terms {
+            dice_nonlinear: dice.nonlinear.to_f64(),
+            dice_linear: dice.linear.to_f64(),
+            dice_loss: (dice.nonlinear - dice.linear).to_f64(),
+            grad_penalty: gp.to_f64(),
+            ..Terms::default()
+        };
+        let tg = |k: Option<usize>| k.map(|k| &self.gtv[k * self.batch..(k + 1) * self.batch]);
+        let mu_d = tg(p.tgt.e).map_or(T::lit(0.0), sparsedice::mu_d);
+        if let (Some(k), Some(te)) = (nb.ce, tg(p.tgt.e)) {
+            t.sd[0] = Some(sparsedice::hinge_value(g(k), |i| te[i]).to_f64());
+        }
+        if let (Some(k), Some(tr)) = (nb.cr, tg(p.tgt.r)) {
+            t.sd[1] = Some(sparsedice::hinge_value(g(k), |i| tr[i]).to_f64());
+        }
+        if let Some(k) = nb.re {
+            t.sd[2] = Some(sparsedice::hinge_value(g(k), |_| mu_d).to_f64());
+        }
+        if p.on(3) {
+            t.sd[3] = Some(sparsedice::square_value(g(nb.e), |_| mu_d).to_f64());
+        }
+        if let Some(tn) = tg(p.tgt.next) {
+            let gamma = p.gamma;
+            t.sd[4] = Some(sparsedice::square_value(g(nb.r), |i| sparsedice::bellman_target(mu_d, tn[i], gamma)).to_f64());
+        }
+        if p.on(5) {
+            t.sd[5] = Some(sparsedice::imitation_value(&self.gbc, inp.expert_a, p.act).to_f64());
+        }
+        if p.on(6) {
+            t.sd[6] = Some(sparsedice::imitation_value(&self.gsi, inp.rb_a, p.act).to_f64());
+        }
+        self.globals = Globals { dice, mu_d, b_total: self.batch };
+        t
+    }
+
+    /// Phase 2 with the given coefficients; fills `terms.orth_reg` and the loss totals, and
+    /// writes the summed gradients into `g_nu`, `g_pi`.
+    pub fn backward(
+        &mut self,
+        nets: &Nets<'_, T>,
+        inp: &Inputs<'_, T>,
+        co: &Coefs,
+        terms: &mut Terms,
+        g_nu: &mut Mlp<T>,
+        g_pi: &mut Mlp<T>,
+    ) {
+        let plan = &self.plan;
+        let gl = self.globals;
+        let last = self.shards.len() - 1;
+        let orth = run_all(&mut self.shards, |i, sh| sh.backward(plan, nets, inp, &gl, co, i == last));
+        terms.orth_reg = orth[last].to_f64();
+        g_nu.data.copy_from_slice(&self.shards[0].g_nu.data);
+        g_pi.data.copy_from_slice(&self.shards[0].g_pi.data);
+        for sh in &self.shards[1..] {
+            for (o, &x) in g_nu.data.iter_mut().zip(&sh.g_nu.data) {
+                *o += x;
+            }
+            for (o, &x) in g_pi.data.iter_mut().zip(&sh.g_pi.data) {
+                *o += x;
+            }
+        }
+        let sd = |k: usize| terms.sd[k].unwrap_or(0.0);
+        terms.nu_loss = co.nu_nonlinear * terms.dice_nonlinear
+            + co.nu_linear * terms.dice_linear
+            + co.nu_gp * terms.grad_penalty
+            + (0..5).map(|k| co.nu_sd[k] * sd(k)).sum::<f64>();
+        terms.pi_loss = co.pi_nonlinear * terms.dice_nonlinear
+            + co.pi_linear * terms.dice_linear
+            + co.pi_orth * terms.orth_reg
+            + co.pi_rb_expert * sd(2)
+            + co.pi_bc * sd(5)
+            + co.pi_self * sd(6);
+    }
+}

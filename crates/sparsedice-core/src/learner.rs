@@ -1,0 +1,421 @@
+//! The learner: ALL state of one training run's learning half (networks, Adam moments, target
+//! networks, the noise RNG, the update counter) in one serialisable value, so a checkpoint is
+//! one `bincode`/`serde` value and resuming is bit-exact.
+
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use rand_pcg::Pcg64;
+use serde::{Deserialize, Serialize};
+
+use crate::actor::{Actor, ActorCache};
+use crate::bc::bc_loss_grad;
+use crate::config::{Algo, ContrastActions, HyperParams};
+use crate::engine::Engine;
+use crate::error::CoreError;
+use crate::nn::Mlp;
+use crate::optim::{Adam, polyak};
+use crate::plan::{Coefs, Plan, SAMPLES, SD_TERM_NAMES, Terms};
+use crate::shard::{Inputs, Nets};
+
+/// One training batch: `B` rows each; `S` = observation width (absorbing flag included).
+#[derive(Clone, Copy, Debug)]
+pub struct Batch<'a> {
+    pub expert_s: &'a [f32],
+    pub expert_a: &'a [f32],
+    pub expert_s2: &'a [f32],
+    /// ã: expert actions drawn at random from the dataset (term 1 with
+    /// `ContrastActions::Expert`); may be empty otherwise.
+    pub expert_contrast_a: &'a [f32],
+    pub rb_s: &'a [f32],
+    pub rb_a: &'a [f32],
+    pub rb_s2: &'a [f32],
+}
+
+/// Values of one update (unweighted terms; `None` = term disabled).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct UpdateStats {
+    pub nu_loss: f32,
+    pub pi_loss: f32,
+    pub dice_nonlinear: f32,
+    pub dice_linear: f32,
+    pub dice_loss: f32,
+    pub grad_penalty: f32,
+    pub orth_reg: f32,
+    /// SparseDice terms 1..7 (see [`crate::SD_TERM_NAMES`]).
+    pub sd: [Option<f32>; 7],
+    /// BC only: mean −log π(a*|s*).
+    pub bc_nll: f32,
+}
+
+impl UpdateStats {
+    /// `(name, value)` of every computed quantity, for logging.
+    pub fn named(&self) -> Vec<(&'static str, f32)> {
+        let mut v = vec![("nu_loss", self.nu_loss), ("pi_loss", self.pi_loss)];
+        v.extend([
+            ("dice_nonlinear", self.dice_nonlinear),
+            ("dice_linear", self.dice_linear),
+            ("dice_loss", self.dice_loss),
+            ("grad_penalty", self.grad_penalty),
+            ("orth_reg", self.orth_reg),
+            ("bc_nll", self.bc_nll),
+        ]);
+        for (k, x) in self.sd.iter().enumerate() {
+            if let Some(x) = x {
+                v.push((SD_TERM_NAMES[k], *x));
+            }
+        }
+        v
+    }
+}
+
+/// Buffers reused by every update (not part of the state: rebuilt after deserialising).
+#[derive(Clone, Debug)]
+struct Work {
+    batch: usize,
+    threads: usize,
+    engine: Option<Engine<f32>>,
+    bc: Option<ActorCache<f32>>,
+    eps: [Vec<f32>; 7],
+    eps_tgt: Vec<f32>,
+    uniform_a: Vec<f32>,
+    contrast_a: Vec<f32>,
+    gp_u: Vec<f32>,
+    g_nu: Mlp<f32>,
+    g_pi: Mlp<f32>,
+    scratch: Vec<f32>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Learner {
+    algo: Algo,
+    hp: HyperParams,
+    obs_dim: usize,
+    act_dim: usize,
+    nu: Mlp<f32>,
+    pi: Actor<f32>,
+    tgt_nu: Mlp<f32>,
+    tgt_pi: Actor<f32>,
+    nu_opt: Adam,
+    pi_opt: Adam,
+    rng: Pcg64,
+    updates: u64,
+    #[serde(skip)]
+    work: Option<Box<Work>>,
+}
+
+impl Learner {
+    /// Orthogonal kernels, zero biases (ν: `[S+A] → H → H → 1`, no output bias; π:
+    /// `S → H → H → 2A`), targets = copies, Adam moments zero; all from `seed`.
+    pub fn new(algo: Algo, obs_dim: usize, act_dim: usize, hp: &HyperParams, seed: u64) -> Result<Self, CoreError> {
+        hp.validate()?;
+        if obs_dim == 0 || act_dim == 0 {
+            return Err(CoreError::Config { field: "obs_dim/act_dim", why: format!("got {obs_dim}/{act_dim}") });
+        }
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let h = hp.hidden;
+        let nu = Mlp::orthogonal([obs_dim + act_dim, h, h, 1], false, &mut rng);
+        let pi = Actor {
+            net: Mlp::orthogonal([obs_dim, h, h, 2 * act_dim], true, &mut rng),
+            act_dim,
+            log_std_min: hp.log_std_min,
+            log_std_max: hp.log_std_max,
+        };
+        let adam = |n: usize, lr: f64| Adam::new(n, lr, hp.adam_beta1, hp.adam_beta2, hp.adam_eps);
+        Ok(Learner {
+            algo,
+            hp: hp.clone(),
+            obs_dim,
+            act_dim,
+            nu_opt: adam(nu.data.len(), hp.nu_lr),
+            pi_opt: adam(pi.net.data.len(), hp.pi_lr),
+            tgt_nu: nu.clone(),
+            tgt_pi: pi.clone(),
+            nu,
+            pi,
+            rng,
+            updates: 0,
+            work: None,
+        })
+    }
+
+    pub fn algo(&self) -> Algo {
+        self.algo
+    }
+    pub fn hp(&self) -> &HyperParams {
+        &self.hp
+    }
+    pub fn actor(&self) -> &Actor {
+        &self.pi
+    }
+    pub fn nu(&self) -> &Mlp<f32> {
+        &self.nu
+    }
+    pub fn target_nu(&self) -> &Mlp<f32> {
+        &self.tgt_nu
+    }
+    pub fn target_actor(&self) -> &Actor {
+        &self.tgt_pi
+    }
+    /// Updates applied so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+    /// Mutable access to the current networks (tests, surgery, warm starts).
+    pub fn nets_mut(&mut self) -> (&mut Mlp<f32>, &mut Actor) {
+        (&mut self.nu, &mut self.pi)
+    }
+    /// Changes the thread count (results stay deterministic per count, not across counts).
+    pub fn set_threads(&mut self, threads: usize) -> Result<(), CoreError> {
+        if threads == 0 || threads > 64 {
+            return Err(CoreError::Config { field: "threads", why: format!("must be in 1..=64, got {threads}") });
+        }
+        self.hp.threads = threads;
+        Ok(())
+    }
+
+    fn plan(&self) -> Plan {
+        Plan::from_hp(self.algo, self.obs_dim, self.act_dim, &self.hp)
+    }
+
+    fn check_batch(&self, batch: &Batch) -> Result<usize, CoreError> {
+        let (s, a) = (self.obs_dim, self.act_dim);
+        if batch.expert_s.is_empty() || batch.expert_s.len() % s != 0 {
+            return Err(CoreError::BatchShape {
+                field: "expert_s",
+                got: batch.expert_s.len(),
+                expected: s,
+                why: format!("need a positive multiple of obs_dim {s}"),
+            });
+        }
+        let b = batch.expert_s.len() / s;
+        let needs_contrast = self.algo == Algo::SparseDice
+            && self.hp.weights.expert_contrastive != 0.0
+            && self.hp.contrast_actions == ContrastActions::Expert;
+        let dice = self.algo != Algo::Bc;
+        let fields: [(&'static str, &[f32], usize, bool); 7] = [
+            ("expert_s", batch.expert_s, b * s, true),
+            ("expert_a", batch.expert_a, b * a, true),
+            ("expert_s2", batch.expert_s2, b * s, dice),
+            ("expert_contrast_a", batch.expert_contrast_a, b * a, needs_contrast),
+            ("rb_s", batch.rb_s, b * s, dice),
+            ("rb_a", batch.rb_a, b * a, dice),
+            ("rb_s2", batch.rb_s2, b * s, dice),
+        ];
+        for (field, x, expected, needed) in fields {
+            if !needed {
+                continue;
+            }
+            if x.len() != expected {
+                return Err(CoreError::BatchShape {
+                    field,
+                    got: x.len(),
+                    expected,
+                    why: format!("B = {b} rows from expert_s"),
+                });
+            }
+            if let Some(index) = x.iter().position(|v| !v.is_finite()) {
+                return Err(CoreError::BatchNonFinite { field, index });
+            }
+        }
+        Ok(b)
+    }
+
+    fn work(&mut self, b: usize) -> &mut Work {
+        let threads = self.hp.threads;
+        let stale = self.work.as_ref().is_none_or(|w| w.batch != b || w.threads != threads);
+        if stale {
+            let plan = self.plan();
+            let a = self.act_dim;
+            let z = |n: usize| vec![0.0f32; n];
+            let (engine, bc) = if self.algo == Algo::Bc {
+                (None, Some(ActorCache::new(b, self.obs_dim, self.hp.hidden, a)))
+            } else {
+                (Some(Engine::new(plan, b, threads)), None)
+            };
+            self.work = Some(Box::new(Work {
+                batch: b,
+                threads,
+                engine,
+                bc,
+                eps: std::array::from_fn(|_| z(b * a)),
+                eps_tgt: z(b * a),
+                uniform_a: z(b * a),
+                contrast_a: z(b * a),
+                gp_u: z(b),
+                g_nu: Mlp::zeros(self.nu.dims, false),
+                g_pi: Mlp::zeros(self.pi.net.dims, true),
+                scratch: Vec::new(),
+            }));
+        }
+        self.work.as_deref_mut().expect("just built")
+    }
+
+    /// One gradient update on `batch`. On `Err` the learner is unchanged (RNG included),
+    /// except for a non-finite *parameter* after the Adam step, which leaves the stepped state.
+    pub fn update(&mut self, batch: &Batch) -> Result<UpdateStats, CoreError> {
+        let b = self.check_batch(batch)?;
+        let step = self.updates + 1;
+        let rng_before = self.rng.clone();
+        let result = match self.algo {
+            Algo::Bc => self.compute_bc(batch, b, step),
+            Algo::ValueDice | Algo::SparseDice => self.compute_dice(batch, b, step),
+        };
+        let stats = match result {
+            Ok(s) => s,
+            Err(e) => {
+                self.rng = rng_before;
+                return Err(e);
+            }
+        };
+        let work = self.work.as_deref().expect("built by compute");
+        if self.algo != Algo::Bc {
+            self.nu_opt.step(&mut self.nu.data, &work.g_nu.data);
+        }
+        self.pi_opt.step(&mut self.pi.net.data, &work.g_pi.data);
+        self.updates = step;
+        check_finite(&self.nu.data, step, |i| format!("parameter nu.{}", self.nu.tensor_name(i)))?;
+        check_finite(&self.pi.net.data, step, |i| format!("parameter pi.{}", self.pi.net.tensor_name(i)))?;
+        if self.algo == Algo::SparseDice {
+            polyak(&mut self.tgt_nu.data, &self.nu.data, self.hp.tau);
+            polyak(&mut self.tgt_pi.net.data, &self.pi.net.data, self.hp.tau);
+        }
+        Ok(stats)
+    }
+
+    fn compute_bc(&mut self, batch: &Batch, b: usize, step: u64) -> Result<UpdateStats, CoreError> {
+        let (clip, orth_w) = (self.hp.bc_clip, self.hp.orth_weight);
+        let pi = self.pi.clone_ref_free();
+        let w = self.work(b);
+        let cache = w.bc.as_mut().expect("bc work");
+        let (nll, orth) = bc_loss_grad(&pi, batch.expert_s, batch.expert_a, clip, orth_w, cache, &mut w.scratch, &mut w.g_pi);
+        let loss = nll + orth_w as f32 * orth;
+        for (name, v) in [("bc_nll", nll), ("orth_reg", orth), ("pi_loss", loss)] {
+            if !v.is_finite() {
+                return Err(CoreError::NonFinite { step, what: format!("loss term {name}") });
+            }
+        }
+        let g = &w.g_pi;
+        check_finite(&g.data, step, |i| format!("gradient of pi_loss wrt pi.{}", g.tensor_name(i)))?;
+        Ok(UpdateStats { pi_loss: loss, orth_reg: orth, bc_nll: nll, ..UpdateStats::default() })
+    }
+
+    fn compute_dice(&mut self, batch: &Batch, b: usize, step: u64) -> Result<UpdateStats, CoreError> {
+        let (a, contrast_uniform) = (self.act_dim, self.hp.contrast_actions == ContrastActions::Uniform);
+        let (gp_w, orth_w) = (self.hp.gp_weight, self.hp.orth_weight);
+        // Borrow the work buffers and the nets separately.
+        let mut work = match self.work.take() {
+            Some(w) if w.batch == b && w.threads == self.hp.threads => w,
+            _ => {
+                self.work(b);
+                self.work.take().expect("just built")
+            }
+        };
+        let out = (|| {
+            let w = &mut *work;
+            let engine = w.engine.as_mut().expect("dice work");
+            let plan = &engine.plan;
+            // Noise, in a fixed order: ε per actor block, π_t's ε, a″, ã (uniform mode), u.
+            for &smp in &plan.pi_blocks {
+                for x in &mut w.eps[smp as usize][..b * a] {
+                    *x = self.rng.sample(StandardNormal);
+                }
+            }
+            if plan.tgt_pi {
+                for x in &mut w.eps_tgt {
+                    *x = self.rng.sample(StandardNormal);
+                }
+            }
+            if plan.on(1) {
+                for x in &mut w.uniform_a {
+                    *x = self.rng.random_range(-1.0f32..1.0);
+                }
+            }
+            let contrast: &[f32] = if plan.on(0) && contrast_uniform {
+                for x in &mut w.contrast_a {
+                    *x = self.rng.random_range(-1.0f32..1.0);
+                }
+                &w.contrast_a
+            } else {
+                batch.expert_contrast_a
+            };
+            for x in &mut w.gp_u {
+                *x = self.rng.random::<f32>();
+            }
+            let inp = Inputs {
+                expert_s: batch.expert_s,
+                expert_a: batch.expert_a,
+                expert_s2: batch.expert_s2,
+                rb_s: batch.rb_s,
+                rb_a: batch.rb_a,
+                rb_s2: batch.rb_s2,
+                contrast_a: contrast,
+                uniform_a: &w.uniform_a,
+                gp_u: &w.gp_u,
+                eps: std::array::from_fn(|k| &w.eps[SAMPLES[k] as usize][..]),
+                eps_tgt: &w.eps_tgt,
+            };
+            let nets = Nets { nu: &self.nu, pi: &self.pi, tgt_nu: &self.tgt_nu, tgt_pi: &self.tgt_pi };
+            let mut terms = engine.forward(&nets, &inp);
+            check_terms(&terms, step)?;
+            let co = Coefs::losses(&engine.plan, gp_w, orth_w);
+            engine.backward(&nets, &inp, &co, &mut terms, &mut w.g_nu, &mut w.g_pi);
+            for (name, v) in [("orth_reg", terms.orth_reg), ("nu_loss", terms.nu_loss), ("pi_loss", terms.pi_loss)] {
+                if !v.is_finite() {
+                    return Err(CoreError::NonFinite { step, what: format!("loss term {name}") });
+                }
+            }
+            let (gn, gp) = (&w.g_nu, &w.g_pi);
+            check_finite(&gn.data, step, |i| format!("gradient of nu_loss wrt nu.{}", gn.tensor_name(i)))?;
+            check_finite(&gp.data, step, |i| format!("gradient of pi_loss wrt pi.{}", gp.tensor_name(i)))?;
+            Ok(stats_of(&terms))
+        })();
+        self.work = Some(work);
+        out
+    }
+}
+
+impl Actor {
+    fn clone_ref_free(&self) -> Actor {
+        self.clone()
+    }
+}
+
+fn stats_of(t: &Terms) -> UpdateStats {
+    UpdateStats {
+        nu_loss: t.nu_loss as f32,
+        pi_loss: t.pi_loss as f32,
+        dice_nonlinear: t.dice_nonlinear as f32,
+        dice_linear: t.dice_linear as f32,
+        dice_loss: t.dice_loss as f32,
+        grad_penalty: t.grad_penalty as f32,
+        orth_reg: t.orth_reg as f32,
+        sd: t.sd.map(|x| x.map(|v| v as f32)),
+        bc_nll: 0.0,
+    }
+}
+
+fn check_terms(t: &Terms, step: u64) -> Result<(), CoreError> {
+    let mut named = vec![
+        ("dice_nonlinear", t.dice_nonlinear),
+        ("dice_linear", t.dice_linear),
+        ("grad_penalty", t.grad_penalty),
+    ];
+    for (k, v) in t.sd.iter().enumerate() {
+        if let Some(v) = v {
+            named.push((SD_TERM_NAMES[k], *v));
+        }
+    }
+    for (name, v) in named {
+        if !v.is_finite() {
+            return Err(CoreError::NonFinite { step, what: format!("loss term {name}") });
+        }
+    }
+    Ok(())
+}
+
+fn check_finite(x: &[f32], step: u64, what: impl Fn(usize) -> String) -> Result<(), CoreError> {
+    match x.iter().position(|v| !v.is_finite()) {
+        Some(i) => Err(CoreError::NonFinite { step, what: what(i) }),
+        None => Ok(()),
+    }
+}

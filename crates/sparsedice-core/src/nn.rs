@@ -1,0 +1,234 @@
+//! A two-hidden-layer ReLU MLP in the row-vector convention `y = x·W + b` (`W` is `[in, out]`),
+//! stored as ONE flat parameter vector so that Adam, Polyak averaging, NaN checks and
+//! gradients all work on a single slice:
+//!
+//! `data = [W0 (d0×d1) | b0 (d1) | W1 (d1×d2) | b1 (d2) | W2 (d2×d3) | b2 (d3, optional)]`.
+//!
+//! The same type holds a network's gradient (same layout).
+
+use rand::RngExt;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use crate::linalg::{self, gemm};
+use crate::real::Real;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Mlp<T> {
+    /// `[d0, d1, d2, d3]`: input, hidden, hidden, output widths.
+    pub dims: [usize; 4],
+    pub out_bias: bool,
+    pub data: Vec<T>,
+}
+
+/// Names of the parameter tensors, in storage order.
+pub const PARAM_NAMES: [&str; 6] = ["W0", "b0", "W1", "b1", "W2", "b2"];
+
+impl<T: Real> Mlp<T> {
+    pub fn zeros(dims: [usize; 4], out_bias: bool) -> Self {
+        let mut m = Mlp { dims, out_bias, data: Vec::new() };
+        m.data = vec![T::lit(0.0); m.offsets()[6]];
+        m
+    }
+
+    /// Orthogonal kernels (gain 1, as Keras' `Orthogonal()`), zero biases.
+    pub fn orthogonal<R: rand::Rng>(dims: [usize; 4], out_bias: bool, rng: &mut R) -> Self {
+        let mut m = Self::zeros(dims, out_bias);
+        for l in 0..3 {
+            let w = orthogonal_matrix(dims[l], dims[l + 1], rng);
+            for (dst, src) in m.w_mut(l).iter_mut().zip(w) {
+                *dst = T::lit(src);
+            }
+        }
+        m
+    }
+
+    /// Start offsets of W0, b0, W1, b1, W2, b2 and the total length.
+    pub fn offsets(&self) -> [usize; 7] {
+        let d = self.dims;
+        let mut o = [0; 7];
+        let sizes = [
+            d[0] * d[1],
+            d[1],
+            d[1] * d[2],
+            d[2],
+            d[2] * d[3],
+            if self.out_bias { d[3] } else { 0 },
+        ];
+        for i in 0..6 {
+            o[i + 1] = o[i] + sizes[i];
+        }
+        o
+    }
+
+    /// Parameter tensor `i` (0..6 = W0, b0, W1, b1, W2, b2).
+    pub fn tensor(&self, i: usize) -> &[T] {
+        let o = self.offsets();
+        &self.data[o[i]..o[i + 1]]
+    }
+    pub fn tensor_mut(&mut self, i: usize) -> &mut [T] {
+        let o = self.offsets();
+        &mut self.data[o[i]..o[i + 1]]
+    }
+    pub fn w(&self, l: usize) -> &[T] {
+        self.tensor(2 * l)
+    }
+    pub fn b(&self, l: usize) -> &[T] {
+        self.tensor(2 * l + 1)
+    }
+    pub fn w_mut(&mut self, l: usize) -> &mut [T] {
+        self.tensor_mut(2 * l)
+    }
+    pub fn b_mut(&mut self, l: usize) -> &mut [T] {
+        self.tensor_mut(2 * l + 1)
+    }
+    /// Number of parameter tensors (5 without output bias, 6 with).
+    pub fn n_tensors(&self) -> usize {
+        if self.out_bias { 6 } else { 5 }
+    }
+
+    /// Which tensor a flat index falls in, and its name (for error messages).
+    pub fn tensor_name(&self, flat: usize) -> &'static str {
+        let o = self.offsets();
+        (0..6).find(|&i| flat < o[i + 1]).map_or("?", |i| PARAM_NAMES[i])
+    }
+
+    /// Converts to another float type (used by the f64 gradient checks).
+    pub fn cast<U: Real>(&self) -> Mlp<U> {
+        Mlp {
+            dims: self.dims,
+            out_bias: self.out_bias,
+            data: self.data.iter().map(|&x| U::lit(x.to_f64())).collect(),
+        }
+    }
+
+    /// Forward pass over `n` rows of `x` (`[n, d0]`), keeping the activations:
+    /// `h1 = relu(x W0 + b0)`, `h2 = relu(h1 W1 + b1)`, `out = h2 W2 (+ b2)`.
+    pub fn forward(&self, x: &[T], n: usize, h1: &mut [T], h2: &mut [T], out: &mut [T]) {
+        let [d0, d1, d2, _] = self.dims;
+        gemm(&mut h1[..n * d1], linalg::n(x, n, d0), linalg::n(self.w(0), d0, d1), false);
+        bias_relu(&mut h1[..n * d1], self.b(0));
+        gemm(&mut h2[..n * d2], linalg::n(h1, n, d1), linalg::n(self.w(1), d1, d2), false);
+        bias_relu(&mut h2[..n * d2], self.b(1));
+        self.output(h2, n, out);
+    }
+
+    /// The output layer alone: `out = h2 W2 (+ b2)`.
+    pub fn output(&self, h2: &[T], n: usize, out: &mut [T]) {
+        let [_, _, d2, d3] = self.dims;
+        if d3 == 1 {
+            // A matrix-vector product: a dot per row is faster than a GEMM with one column.
+            let w = self.w(2);
+            for (o, row) in out[..n].iter_mut().zip(h2.chunks_exact(d2)) {
+                *o = dot(row, w);
+            }
+        } else {
+            gemm(&mut out[..n * d3], linalg::n(h2, n, d2), linalg::n(self.w(2), d2, d3), false);
+        }
+        if self.out_bias {
+            let b = self.b(2);
+            for row in out[..n * d3].chunks_exact_mut(d3) {
+                for (o, &bb) in row.iter_mut().zip(b) {
+                    *o += bb;
+                }
+            }
+        }
+    }
+
+    /// One row, no workspace from the caller (`scratch` is resized once and reused).
+    pub fn forward_row(&self, x: &[T], scratch: &mut Vec<T>, out: &mut [T]) {
+        let [d0, d1, d2, d3] = self.dims;
+        scratch.resize(d1 + d2, T::lit(0.0));
+        let (h1, h2) = scratch.split_at_mut(d1);
+        vec_mat(x, self.w(0), d0, d1, self.b(0), h1);
+        relu_inplace(h1);
+        vec_mat(h1, self.w(1), d1, d2, self.b(1), h2);
+        relu_inplace(h2);
+        let b2: &[T] = if self.out_bias { self.b(2) } else { &[] };
+        vec_mat(h2, self.w(2), d2, d3, b2, out);
+    }
+}
+
+/// `y = x·W + b` for one row (`b` may be empty = no bias).
+fn vec_mat<T: Real>(x: &[T], w: &[T], din: usize, dout: usize, b: &[T], y: &mut [T]) {
+    if b.is_empty() {
+        y[..dout].fill(T::lit(0.0));
+    } else {
+        y[..dout].copy_from_slice(b);
+    }
+    for k in 0..din {
+        let xk = x[k];
+        for (yj, &wkj) in y[..dout].iter_mut().zip(&w[k * dout..(k + 1) * dout]) {
+            *yj += xk * wkj;
+        }
+    }
+}
+
+fn relu_inplace<T: Real>(v: &mut [T]) {
+    for x in v {
+        *x = x.max(T::lit(0.0));
+    }
+}
+
+/// `z ← relu(z + b)` row by row.
+pub fn bias_relu<T: Real>(z: &mut [T], b: &[T]) {
+    let zero = T::lit(0.0);
+    for row in z.chunks_exact_mut(b.len()) {
+        for (x, &bb) in row.iter_mut().zip(b) {
+            let v = *x + bb;
+            *x = if v > zero { v } else { zero };
+        }
+    }
+}
+
+#[inline]
+pub fn dot<T: Real>(a: &[T], b: &[T]) -> T {
+    // Eight independent accumulators so the compiler can vectorise without reassociating.
+    let mut acc = [T::lit(0.0); 8];
+    let (ca, ra) = a.split_at(a.len() / 8 * 8);
+    let (cb, rb) = b[..a.len()].split_at(a.len() / 8 * 8);
+    for (x, y) in ca.chunks_exact(8).zip(cb.chunks_exact(8)) {
+        for i in 0..8 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    let mut s = (acc[0] + acc[4]) + (acc[1] + acc[5]) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    for (x, y) in ra.iter().zip(rb) {
+        s += *x * *y;
+    }
+    s
+}
+
+/// A `[n_in, n_out]` matrix with orthonormal columns (n_in ≥ n_out) or rows (n_in < n_out):
+/// Gram–Schmidt (twice, for stability) of a Gaussian matrix, which equals QR with the signs of
+/// R's diagonal made positive.
+pub fn orthogonal_matrix<R: rand::Rng>(n_in: usize, n_out: usize, rng: &mut R) -> Vec<f64> {
+    let (big, small) = (n_in.max(n_out), n_in.min(n_out));
+    // `small` vectors of length `big`, orthonormalised.
+    let mut q: Vec<Vec<f64>> = (0..small)
+        .map(|_| (0..big).map(|_| rng.sample::<f64, _>(StandardNormal)).collect())
+        .collect();
+    for j in 0..small {
+        for _ in 0..2 {
+            for i in 0..j {
+                let p: f64 = q[j].iter().zip(&q[i]).map(|(a, b)| a * b).sum();
+                let qi = q[i].clone();
+                for (x, y) in q[j].iter_mut().zip(&qi) {
+                    *x -= p * y;
+                }
+            }
+        }
+        let norm = q[j].iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-300);
+        for x in &mut q[j] {
+            *x /= norm;
+        }
+    }
+    let mut w = vec![0.0; n_in * n_out];
+    for r in 0..n_in {
+        for c in 0..n_out {
+            // Columns are the orthonormal vectors when tall, rows when wide.
+            w[r * n_out + c] = if n_in >= n_out { q[c][r] } else { q[r][c] };
+        }
+    }
+    w
+}

@@ -1,0 +1,80 @@
+//! Adam, target-network averaging, and the orthogonal regulariser.
+
+use serde::{Deserialize, Serialize};
+
+use crate::linalg::{self, gemm};
+use crate::nn::Mlp;
+use crate::real::Real;
+
+/// Adam with bias correction, in the form Keras/TF use:
+/// `m ← β1 m + (1−β1) g`, `v ← β2 v + (1−β2) g²`,
+/// `θ ← θ − lr·√(1−β2ᵗ)/(1−β1ᵗ) · m / (√v + ε)`.
+/// (ε is added to the *uncorrected* √v, i.e. this equals the paper form with ε·√(1−β2ᵗ);
+/// with ε = 1e-7 as in Keras the difference from PyTorch's placement is negligible.)
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Adam {
+    pub lr: f64,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+    pub t: u64,
+    pub m: Vec<f32>,
+    pub v: Vec<f32>,
+}
+
+impl Adam {
+    pub fn new(n: usize, lr: f64, beta1: f64, beta2: f64, eps: f64) -> Self {
+        Adam { lr, beta1, beta2, eps, t: 0, m: vec![0.0; n], v: vec![0.0; n] }
+    }
+
+    pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
+        self.t += 1;
+        let t = self.t as i32;
+        let lr_t = (self.lr * (1.0 - self.beta2.powi(t)).sqrt() / (1.0 - self.beta1.powi(t))) as f32;
+        let (b1, b2, eps) = (self.beta1 as f32, self.beta2 as f32, self.eps as f32);
+        for (((p, &g), m), v) in params.iter_mut().zip(grad).zip(&mut self.m).zip(&mut self.v) {
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            *p -= lr_t * *m / (v.sqrt() + eps);
+        }
+    }
+}
+
+/// Polyak averaging `θ_t ← τ θ + (1 − τ) θ_t` (τ = 1 is a hard copy).
+pub fn polyak(target: &mut [f32], source: &[f32], tau: f64) {
+    if tau >= 1.0 {
+        target.copy_from_slice(source);
+        return;
+    }
+    let (tau, keep) = (tau as f32, (1.0 - tau) as f32);
+    for (t, &s) in target.iter_mut().zip(source) {
+        *t = tau * s + keep * *t;
+    }
+}
+
+/// Orthogonal regularisation of the three kernels of `net`:
+/// `R = Σ_W ‖(WᵀW) ⊙ (1 − I)‖²_F`, `∂R/∂W = 4 W ((WᵀW) ⊙ (1 − I))`.
+/// Returns `R`; adds `coef · ∂R/∂W` into `grad` when `coef ≠ 0`. `scratch` is reused.
+pub fn orth_reg<T: Real>(net: &Mlp<T>, grad: &mut Mlp<T>, coef: T, scratch: &mut Vec<T>) -> T {
+    let mut total = T::lit(0.0);
+    for l in 0..3 {
+        let (rows, cols) = (net.dims[l], net.dims[l + 1]);
+        let w = net.w(l);
+        scratch.resize(cols * cols, T::lit(0.0));
+        let m = &mut scratch[..cols * cols];
+        gemm(m, linalg::t(w, rows, cols), linalg::n(w, rows, cols), false);
+        for i in 0..cols {
+            m[i * cols + i] = T::lit(0.0);
+        }
+        for &x in m.iter() {
+            total += x * x;
+        }
+        if coef != T::lit(0.0) {
+            for x in m.iter_mut() {
+                *x *= T::lit(4.0) * coef;
+            }
+            gemm(grad.w_mut(l), linalg::n(w, rows, cols), linalg::n(m, cols, cols), true);
+        }
+    }
+    total
+}
