@@ -50,7 +50,9 @@ impl<T: Real> Actor<T> {
             let u = a.atanh();
             let ls = self.log_std(o[a_dim + j]);
             let z = (u - o[j]) / ls.exp();
-            lp += T::lit(-0.5) * z * z - ls - T::lit(0.5 * (2.0 * std::f64::consts::PI).ln())
+            lp += T::lit(-0.5) * z * z
+                - ls
+                - T::lit(0.5 * (2.0 * std::f64::consts::PI).ln())
                 - (T::lit(1.0) - a * a).ln();
         }
         lp
@@ -135,7 +137,9 @@ impl<T: Real> ActorCache<T> {
     pub fn forward(&mut self, actor: &Actor<T>) {
         let n = self.n;
         let a_dim = actor.act_dim;
-        actor.net.forward(&self.s, n, &mut self.h1, &mut self.h2, &mut self.out);
+        actor
+            .net
+            .forward(&self.s, n, &mut self.h1, &mut self.h2, &mut self.out);
         for i in 0..n {
             let o = &self.out[i * 2 * a_dim..(i + 1) * 2 * a_dim];
             for j in 0..a_dim {
@@ -203,18 +207,43 @@ pub fn mlp_backward<T: Real>(
     dz1: &mut [T],
 ) {
     let [d0, d1, d2, d3] = net.dims;
-    gemm(grad.w_mut(2), linalg::t(h2, n, d2), linalg::n(dout, n, d3), true);
+    gemm(
+        grad.w_mut(2),
+        linalg::t(h2, n, d2),
+        linalg::n(dout, n, d3),
+        true,
+    );
     if net.out_bias {
         col_sum_add(grad.b_mut(2), &dout[..n * d3]);
     }
-    gemm(&mut dz2[..n * d2], linalg::n(dout, n, d3), linalg::t(net.w(2), d2, d3), false);
+    gemm(
+        &mut dz2[..n * d2],
+        linalg::n(dout, n, d3),
+        linalg::t(net.w(2), d2, d3),
+        false,
+    );
     relu_mask(&mut dz2[..n * d2], &h2[..n * d2]);
     col_sum_add(grad.b_mut(1), &dz2[..n * d2]);
-    gemm(grad.w_mut(1), linalg::t(h1, n, d1), linalg::n(dz2, n, d2), true);
-    gemm(&mut dz1[..n * d1], linalg::n(dz2, n, d2), linalg::t(net.w(1), d1, d2), false);
+    gemm(
+        grad.w_mut(1),
+        linalg::t(h1, n, d1),
+        linalg::n(dz2, n, d2),
+        true,
+    );
+    gemm(
+        &mut dz1[..n * d1],
+        linalg::n(dz2, n, d2),
+        linalg::t(net.w(1), d1, d2),
+        false,
+    );
     relu_mask(&mut dz1[..n * d1], &h1[..n * d1]);
     col_sum_add(grad.b_mut(0), &dz1[..n * d1]);
-    gemm(grad.w_mut(0), linalg::t(x, n, d0), linalg::n(dz1, n, d1), true);
+    gemm(
+        grad.w_mut(0),
+        linalg::t(x, n, d0),
+        linalg::n(dz1, n, d1),
+        true,
+    );
 }
 
 /// `dz ← dz ⊙ [h > 0]` (relu'(0) = 0).

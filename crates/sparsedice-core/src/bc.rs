@@ -47,7 +47,8 @@ pub fn bc_loss_grad<T: Real>(
             nll += T::lit(0.5) * z * z + ls + log_2pi_half + (one - a * a).ln();
             let tr = r.tanh();
             cache.dout[i * 2 * a_dim + j] = -z / sigma * inv_n;
-            cache.dout[i * 2 * a_dim + a_dim + j] = (one - z * z) * inv_n * half_range * (one - tr * tr);
+            cache.dout[i * 2 * a_dim + a_dim + j] =
+                (one - z * z) * inv_n * half_range * (one - tr * tr);
         }
     }
     cache.backward_trunk(actor, grad);

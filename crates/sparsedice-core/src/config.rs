@@ -178,7 +178,11 @@ impl HyperParams {
 
     /// The SparseDice weights in effect (all zero unless the algorithm is SparseDice).
     pub fn effective_weights(&self, algo: Algo) -> SparseDiceWeights {
-        if algo == Algo::SparseDice { self.weights } else { SparseDiceWeights::zero() }
+        if algo == Algo::SparseDice {
+            self.weights
+        } else {
+            SparseDiceWeights::zero()
+        }
     }
 
     pub fn validate(&self) -> Result<(), CoreError> {
@@ -224,10 +228,16 @@ impl HyperParams {
             return bad("adam_beta1", "betas must be in [0, 1)".into());
         }
         if !(self.bc_clip > 0.0 && self.bc_clip < 1.0) {
-            return bad("bc_clip", format!("must be in (0, 1), got {}", self.bc_clip));
+            return bad(
+                "bc_clip",
+                format!("must be in (0, 1), got {}", self.bc_clip),
+            );
         }
         if self.threads == 0 || self.threads > 64 {
-            return bad("threads", format!("must be in 1..=64, got {}", self.threads));
+            return bad(
+                "threads",
+                format!("must be in 1..=64, got {}", self.threads),
+            );
         }
         Ok(())
     }

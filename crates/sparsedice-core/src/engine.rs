@@ -26,15 +26,21 @@ pub struct Engine<T> {
     pub globals: Globals<T>,
 }
 
-fn run_all<T: Real, F: Fn(usize, &mut Shard<T>) -> T + Sync>(shards: &mut [Shard<T>], f: F) -> Vec<T> {
+fn run_all<T: Real, F: Fn(usize, &mut Shard<T>) -> T + Sync>(
+    shards: &mut [Shard<T>],
+    f: F,
+) -> Vec<T> {
     if shards.len() == 1 {
         return vec![f(0, &mut shards[0])];
     }
     std::thread::scope(|scope| {
         let f = &f;
         let (first, rest) = shards.split_at_mut(1);
-        let handles: Vec<_> =
-            rest.iter_mut().enumerate().map(|(i, sh)| scope.spawn(move || f(i + 1, sh))).collect();
+        let handles: Vec<_> = rest
+            .iter_mut()
+            .enumerate()
+            .map(|(i, sh)| scope.spawn(move || f(i + 1, sh)))
+            .collect();
         let mut out = vec![f(0, &mut first[0])];
         for hd in handles {
             // A panic in a worker is a bug in this crate; propagate it unchanged.
@@ -89,7 +95,8 @@ impl<T: Real> Engine<T> {
                 self.gtv[k * bt + r0..k * bt + r0 + b].copy_from_slice(&sh.tv[k * b..(k + 1) * b]);
             }
             for half in 0..2 {
-                self.gnorm[half * bt + r0..half * bt + r0 + b].copy_from_slice(&sh.gp_norm[half * b..(half + 1) * b]);
+                self.gnorm[half * bt + r0..half * bt + r0 + b]
+                    .copy_from_slice(&sh.gp_norm[half * b..(half + 1) * b]);
             }
             if let Some(x) = sh.act_of(&self.plan, Sample::Bc) {
                 self.gbc[r0 * a..(r0 + b) * a].copy_from_slice(x);
@@ -115,7 +122,15 @@ impl<T: Real> Engine<T> {
         let p = &self.plan;
         let nb = p.nu;
         let g = |k: usize| &self.gv[k * self.batch..(k + 1) * self.batch];
-        let dice = valuedice::values(g(nb.e), g(nb.next_e), g(nb.init), g(nb.r), g(nb.next_r), p.gamma, p.alpha);
+        let dice = valuedice::values(
+            g(nb.e),
+            g(nb.next_e),
+            g(nb.init),
+            g(nb.r),
+            g(nb.next_r),
+            p.gamma,
+            p.alpha,
+        );
         let gp = valuedice::gp_value(&self.gnorm);
         let mut t = Terms {
             dice_nonlinear: dice.nonlinear.to_f64(),
@@ -140,7 +155,12 @@ impl<T: Real> Engine<T> {
         }
         if let Some(tn) = tg(p.tgt.next) {
             let gamma = p.gamma;
-            t.sd[4] = Some(sparsedice::square_value(g(nb.r), |i| sparsedice::bellman_target(mu_d, tn[i], gamma)).to_f64());
+            t.sd[4] = Some(
+                sparsedice::square_value(g(nb.r), |i| {
+                    sparsedice::bellman_target(mu_d, tn[i], gamma)
+                })
+                .to_f64(),
+            );
         }
         if p.on(5) {
             t.sd[5] = Some(sparsedice::imitation_value(&self.gbc, inp.expert_a, p.act).to_f64());
@@ -148,7 +168,11 @@ impl<T: Real> Engine<T> {
         if p.on(6) {
             t.sd[6] = Some(sparsedice::imitation_value(&self.gsi, inp.rb_a, p.act).to_f64());
         }
-        self.globals = Globals { dice, mu_d, b_total: self.batch };
+        self.globals = Globals {
+            dice,
+            mu_d,
+            b_total: self.batch,
+        };
         t
     }
 
@@ -166,7 +190,9 @@ impl<T: Real> Engine<T> {
         let plan = &self.plan;
         let gl = self.globals;
         let last = self.shards.len() - 1;
-        let orth = run_all(&mut self.shards, |i, sh| sh.backward(plan, nets, inp, &gl, co, i == last));
+        let orth = run_all(&mut self.shards, |i, sh| {
+            sh.backward(plan, nets, inp, &gl, co, i == last)
+        });
         terms.orth_reg = orth[last].to_f64();
         g_nu.data.copy_from_slice(&self.shards[0].g_nu.data);
         g_pi.data.copy_from_slice(&self.shards[0].g_pi.data);

@@ -5,7 +5,12 @@ pub enum CoreError {
     #[error("invalid hyper-parameter `{field}`: {why}")]
     Config { field: &'static str, why: String },
     #[error("batch field `{field}` has {got} values, expected {expected} ({why})")]
-    BatchShape { field: &'static str, got: usize, expected: usize, why: String },
+    BatchShape {
+        field: &'static str,
+        got: usize,
+        expected: usize,
+        why: String,
+    },
     #[error("batch field `{field}` has a non-finite value at index {index}")]
     BatchNonFinite { field: &'static str, index: usize },
     /// A loss term, gradient or parameter became NaN/∞ in update `step` (1-based).

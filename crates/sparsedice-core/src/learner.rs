@@ -106,10 +106,19 @@ pub struct Learner {
 impl Learner {
     /// Orthogonal kernels, zero biases (ν: `[S+A] → H → H → 1`, no output bias; π:
     /// `S → H → H → 2A`), targets = copies, Adam moments zero; all from `seed`.
-    pub fn new(algo: Algo, obs_dim: usize, act_dim: usize, hp: &HyperParams, seed: u64) -> Result<Self, CoreError> {
+    pub fn new(
+        algo: Algo,
+        obs_dim: usize,
+        act_dim: usize,
+        hp: &HyperParams,
+        seed: u64,
+    ) -> Result<Self, CoreError> {
         hp.validate()?;
         if obs_dim == 0 || act_dim == 0 {
-            return Err(CoreError::Config { field: "obs_dim/act_dim", why: format!("got {obs_dim}/{act_dim}") });
+            return Err(CoreError::Config {
+                field: "obs_dim/act_dim",
+                why: format!("got {obs_dim}/{act_dim}"),
+            });
         }
         let mut rng = Pcg64::seed_from_u64(seed);
         let h = hp.hidden;
@@ -167,7 +176,10 @@ impl Learner {
     /// Changes the thread count (results stay deterministic per count, not across counts).
     pub fn set_threads(&mut self, threads: usize) -> Result<(), CoreError> {
         if threads == 0 || threads > 64 {
-            return Err(CoreError::Config { field: "threads", why: format!("must be in 1..=64, got {threads}") });
+            return Err(CoreError::Config {
+                field: "threads",
+                why: format!("must be in 1..=64, got {threads}"),
+            });
         }
         self.hp.threads = threads;
         Ok(())
@@ -196,7 +208,12 @@ impl Learner {
             ("expert_s", batch.expert_s, b * s, true),
             ("expert_a", batch.expert_a, b * a, true),
             ("expert_s2", batch.expert_s2, b * s, dice),
-            ("expert_contrast_a", batch.expert_contrast_a, b * a, needs_contrast),
+            (
+                "expert_contrast_a",
+                batch.expert_contrast_a,
+                b * a,
+                needs_contrast,
+            ),
             ("rb_s", batch.rb_s, b * s, dice),
             ("rb_a", batch.rb_a, b * a, dice),
             ("rb_s2", batch.rb_s2, b * s, dice),
@@ -222,13 +239,19 @@ impl Learner {
 
     fn work(&mut self, b: usize) -> &mut Work {
         let threads = self.hp.threads;
-        let stale = self.work.as_ref().is_none_or(|w| w.batch != b || w.threads != threads);
+        let stale = self
+            .work
+            .as_ref()
+            .is_none_or(|w| w.batch != b || w.threads != threads);
         if stale {
             let plan = self.plan();
             let a = self.act_dim;
             let z = |n: usize| vec![0.0f32; n];
             let (engine, bc) = if self.algo == Algo::Bc {
-                (None, Some(ActorCache::new(b, self.obs_dim, self.hp.hidden, a)))
+                (
+                    None,
+                    Some(ActorCache::new(b, self.obs_dim, self.hp.hidden, a)),
+                )
             } else {
                 (Some(Engine::new(plan, b, threads)), None)
             };
@@ -273,8 +296,12 @@ impl Learner {
         }
         self.pi_opt.step(&mut self.pi.net.data, &work.g_pi.data);
         self.updates = step;
-        check_finite(&self.nu.data, step, |i| format!("parameter nu.{}", self.nu.tensor_name(i)))?;
-        check_finite(&self.pi.net.data, step, |i| format!("parameter pi.{}", self.pi.net.tensor_name(i)))?;
+        check_finite(&self.nu.data, step, |i| {
+            format!("parameter nu.{}", self.nu.tensor_name(i))
+        })?;
+        check_finite(&self.pi.net.data, step, |i| {
+            format!("parameter pi.{}", self.pi.net.tensor_name(i))
+        })?;
         if self.algo == Algo::SparseDice {
             polyak(&mut self.tgt_nu.data, &self.nu.data, self.hp.tau);
             polyak(&mut self.tgt_pi.net.data, &self.pi.net.data, self.hp.tau);
@@ -287,20 +314,47 @@ impl Learner {
         let pi = self.pi.clone_ref_free();
         let w = self.work(b);
         let cache = w.bc.as_mut().expect("bc work");
-        let (nll, orth) = bc_loss_grad(&pi, batch.expert_s, batch.expert_a, clip, orth_w, cache, &mut w.scratch, &mut w.g_pi);
+        let (nll, orth) = bc_loss_grad(
+            &pi,
+            batch.expert_s,
+            batch.expert_a,
+            clip,
+            orth_w,
+            cache,
+            &mut w.scratch,
+            &mut w.g_pi,
+        );
         let loss = nll + orth_w as f32 * orth;
         for (name, v) in [("bc_nll", nll), ("orth_reg", orth), ("pi_loss", loss)] {
             if !v.is_finite() {
-                return Err(CoreError::NonFinite { step, what: format!("loss term {name}") });
+                return Err(CoreError::NonFinite {
+                    step,
+                    what: format!("loss term {name}"),
+                });
             }
         }
         let g = &w.g_pi;
-        check_finite(&g.data, step, |i| format!("gradient of pi_loss wrt pi.{}", g.tensor_name(i)))?;
-        Ok(UpdateStats { pi_loss: loss, orth_reg: orth, bc_nll: nll, ..UpdateStats::default() })
+        check_finite(&g.data, step, |i| {
+            format!("gradient of pi_loss wrt pi.{}", g.tensor_name(i))
+        })?;
+        Ok(UpdateStats {
+            pi_loss: loss,
+            orth_reg: orth,
+            bc_nll: nll,
+            ..UpdateStats::default()
+        })
     }
 
-    fn compute_dice(&mut self, batch: &Batch, b: usize, step: u64) -> Result<UpdateStats, CoreError> {
-        let (a, contrast_uniform) = (self.act_dim, self.hp.contrast_actions == ContrastActions::Uniform);
+    fn compute_dice(
+        &mut self,
+        batch: &Batch,
+        b: usize,
+        step: u64,
+    ) -> Result<UpdateStats, CoreError> {
+        let (a, contrast_uniform) = (
+            self.act_dim,
+            self.hp.contrast_actions == ContrastActions::Uniform,
+        );
         let (gp_w, orth_w) = (self.hp.gp_weight, self.hp.orth_weight);
         // Borrow the work buffers and the nets separately.
         let mut work = match self.work.take() {
@@ -354,19 +408,35 @@ impl Learner {
                 eps: std::array::from_fn(|k| &w.eps[SAMPLES[k] as usize][..]),
                 eps_tgt: &w.eps_tgt,
             };
-            let nets = Nets { nu: &self.nu, pi: &self.pi, tgt_nu: &self.tgt_nu, tgt_pi: &self.tgt_pi };
+            let nets = Nets {
+                nu: &self.nu,
+                pi: &self.pi,
+                tgt_nu: &self.tgt_nu,
+                tgt_pi: &self.tgt_pi,
+            };
             let mut terms = engine.forward(&nets, &inp);
             check_terms(&terms, step)?;
             let co = Coefs::losses(&engine.plan, gp_w, orth_w);
             engine.backward(&nets, &inp, &co, &mut terms, &mut w.g_nu, &mut w.g_pi);
-            for (name, v) in [("orth_reg", terms.orth_reg), ("nu_loss", terms.nu_loss), ("pi_loss", terms.pi_loss)] {
+            for (name, v) in [
+                ("orth_reg", terms.orth_reg),
+                ("nu_loss", terms.nu_loss),
+                ("pi_loss", terms.pi_loss),
+            ] {
                 if !v.is_finite() {
-                    return Err(CoreError::NonFinite { step, what: format!("loss term {name}") });
+                    return Err(CoreError::NonFinite {
+                        step,
+                        what: format!("loss term {name}"),
+                    });
                 }
             }
             let (gn, gp) = (&w.g_nu, &w.g_pi);
-            check_finite(&gn.data, step, |i| format!("gradient of nu_loss wrt nu.{}", gn.tensor_name(i)))?;
-            check_finite(&gp.data, step, |i| format!("gradient of pi_loss wrt pi.{}", gp.tensor_name(i)))?;
+            check_finite(&gn.data, step, |i| {
+                format!("gradient of nu_loss wrt nu.{}", gn.tensor_name(i))
+            })?;
+            check_finite(&gp.data, step, |i| {
+                format!("gradient of pi_loss wrt pi.{}", gp.tensor_name(i))
+            })?;
             Ok(stats_of(&terms))
         })();
         self.work = Some(work);
@@ -407,7 +477,10 @@ fn check_terms(t: &Terms, step: u64) -> Result<(), CoreError> {
     }
     for (name, v) in named {
         if !v.is_finite() {
-            return Err(CoreError::NonFinite { step, what: format!("loss term {name}") });
+            return Err(CoreError::NonFinite {
+                step,
+                what: format!("loss term {name}"),
+            });
         }
     }
     Ok(())
@@ -415,7 +488,10 @@ fn check_terms(t: &Terms, step: u64) -> Result<(), CoreError> {
 
 fn check_finite(x: &[f32], step: u64, what: impl Fn(usize) -> String) -> Result<(), CoreError> {
     match x.iter().position(|v| !v.is_finite()) {
-        Some(i) => Err(CoreError::NonFinite { step, what: what(i) }),
+        Some(i) => Err(CoreError::NonFinite {
+            step,
+            what: what(i),
+        }),
         None => Ok(()),
     }
 }

@@ -16,17 +16,28 @@ pub struct Op<'a, T> {
 
 /// `a` as stored, `[rows, cols]`.
 pub fn n<T>(data: &[T], rows: usize, cols: usize) -> Op<'_, T> {
-    Op { data, rows, cols, t: false }
+    Op {
+        data,
+        rows,
+        cols,
+        t: false,
+    }
 }
 
 /// The transpose of a stored `[rows, cols]` matrix (so the operand is `[cols, rows]`).
 pub fn t<T>(data: &[T], rows: usize, cols: usize) -> Op<'_, T> {
-    Op { data, rows, cols, t: true }
+    Op {
+        data,
+        rows,
+        cols,
+        t: true,
+    }
 }
 
 impl<'a, T: Real> Op<'a, T> {
     fn view(self) -> MatRef<'a, T> {
-        let m = MatRef::from_row_major_slice(&self.data[..self.rows * self.cols], self.rows, self.cols);
+        let m =
+            MatRef::from_row_major_slice(&self.data[..self.rows * self.cols], self.rows, self.cols);
         if self.t { m.transpose() } else { m }
     }
 }
@@ -44,7 +55,14 @@ pub fn gemm<T: Real>(dst: &mut [T], a: Op<'_, T>, b: Op<'_, T>, add: bool) {
 
 /// Copies `rows` rows of width `w` from `src` (row stride `w`) into columns `col..col + w` of
 /// `dst` (row stride `dst_w`).
-pub fn put_cols<T: Copy>(dst: &mut [T], dst_w: usize, col: usize, src: &[T], w: usize, rows: usize) {
+pub fn put_cols<T: Copy>(
+    dst: &mut [T],
+    dst_w: usize,
+    col: usize,
+    src: &[T],
+    w: usize,
+    rows: usize,
+) {
     for r in 0..rows {
         dst[r * dst_w + col..r * dst_w + col + w].copy_from_slice(&src[r * w..(r + 1) * w]);
     }

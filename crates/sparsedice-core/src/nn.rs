@@ -26,7 +26,11 @@ pub const PARAM_NAMES: [&str; 6] = ["W0", "b0", "W1", "b1", "W2", "b2"];
 
 impl<T: Real> Mlp<T> {
     pub fn zeros(dims: [usize; 4], out_bias: bool) -> Self {
-        let mut m = Mlp { dims, out_bias, data: Vec::new() };
+        let mut m = Mlp {
+            dims,
+            out_bias,
+            data: Vec::new(),
+        };
         m.data = vec![T::lit(0.0); m.offsets()[6]];
         m
     }
@@ -90,7 +94,9 @@ impl<T: Real> Mlp<T> {
     /// Which tensor a flat index falls in, and its name (for error messages).
     pub fn tensor_name(&self, flat: usize) -> &'static str {
         let o = self.offsets();
-        (0..6).find(|&i| flat < o[i + 1]).map_or("?", |i| PARAM_NAMES[i])
+        (0..6)
+            .find(|&i| flat < o[i + 1])
+            .map_or("?", |i| PARAM_NAMES[i])
     }
 
     /// Converts to another float type (used by the f64 gradient checks).
@@ -106,9 +112,19 @@ impl<T: Real> Mlp<T> {
     /// `h1 = relu(x W0 + b0)`, `h2 = relu(h1 W1 + b1)`, `out = h2 W2 (+ b2)`.
     pub fn forward(&self, x: &[T], n: usize, h1: &mut [T], h2: &mut [T], out: &mut [T]) {
         let [d0, d1, d2, _] = self.dims;
-        gemm(&mut h1[..n * d1], linalg::n(x, n, d0), linalg::n(self.w(0), d0, d1), false);
+        gemm(
+            &mut h1[..n * d1],
+            linalg::n(x, n, d0),
+            linalg::n(self.w(0), d0, d1),
+            false,
+        );
         bias_relu(&mut h1[..n * d1], self.b(0));
-        gemm(&mut h2[..n * d2], linalg::n(h1, n, d1), linalg::n(self.w(1), d1, d2), false);
+        gemm(
+            &mut h2[..n * d2],
+            linalg::n(h1, n, d1),
+            linalg::n(self.w(1), d1, d2),
+            false,
+        );
         bias_relu(&mut h2[..n * d2], self.b(1));
         self.output(h2, n, out);
     }
@@ -123,7 +139,12 @@ impl<T: Real> Mlp<T> {
                 *o = dot(row, w);
             }
         } else {
-            gemm(&mut out[..n * d3], linalg::n(h2, n, d2), linalg::n(self.w(2), d2, d3), false);
+            gemm(
+                &mut out[..n * d3],
+                linalg::n(h2, n, d2),
+                linalg::n(self.w(2), d2, d3),
+                false,
+            );
         }
         if self.out_bias {
             let b = self.b(2);
@@ -206,7 +227,11 @@ pub fn orthogonal_matrix<R: rand::Rng>(n_in: usize, n_out: usize, rng: &mut R) -
     let (big, small) = (n_in.max(n_out), n_in.min(n_out));
     // `small` vectors of length `big`, orthonormalised.
     let mut q: Vec<Vec<f64>> = (0..small)
-        .map(|_| (0..big).map(|_| rng.sample::<f64, _>(StandardNormal)).collect())
+        .map(|_| {
+            (0..big)
+                .map(|_| rng.sample::<f64, _>(StandardNormal))
+                .collect()
+        })
         .collect();
     for j in 0..small {
         for _ in 0..2 {

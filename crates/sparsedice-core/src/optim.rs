@@ -24,15 +24,29 @@ pub struct Adam {
 
 impl Adam {
     pub fn new(n: usize, lr: f64, beta1: f64, beta2: f64, eps: f64) -> Self {
-        Adam { lr, beta1, beta2, eps, t: 0, m: vec![0.0; n], v: vec![0.0; n] }
+        Adam {
+            lr,
+            beta1,
+            beta2,
+            eps,
+            t: 0,
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+        }
     }
 
     pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
         self.t += 1;
         let t = self.t as i32;
-        let lr_t = (self.lr * (1.0 - self.beta2.powi(t)).sqrt() / (1.0 - self.beta1.powi(t))) as f32;
+        let lr_t =
+            (self.lr * (1.0 - self.beta2.powi(t)).sqrt() / (1.0 - self.beta1.powi(t))) as f32;
         let (b1, b2, eps) = (self.beta1 as f32, self.beta2 as f32, self.eps as f32);
-        for (((p, &g), m), v) in params.iter_mut().zip(grad).zip(&mut self.m).zip(&mut self.v) {
+        for (((p, &g), m), v) in params
+            .iter_mut()
+            .zip(grad)
+            .zip(&mut self.m)
+            .zip(&mut self.v)
+        {
             *m = b1 * *m + (1.0 - b1) * g;
             *v = b2 * *v + (1.0 - b2) * g * g;
             *p -= lr_t * *m / (v.sqrt() + eps);
@@ -73,7 +87,12 @@ pub fn orth_reg<T: Real>(net: &Mlp<T>, grad: &mut Mlp<T>, coef: T, scratch: &mut
             for x in m.iter_mut() {
                 *x *= T::lit(4.0) * coef;
             }
-            gemm(grad.w_mut(l), linalg::n(w, rows, cols), linalg::n(m, cols, cols), true);
+            gemm(
+                grad.w_mut(l),
+                linalg::n(w, rows, cols),
+                linalg::n(m, cols, cols),
+                true,
+            );
         }
     }
     total

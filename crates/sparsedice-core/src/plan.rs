@@ -34,7 +34,15 @@ pub const SAMPLES: [Sample; 7] = [
     Sample::Bc,
     Sample::SelfImit,
 ];
-pub const SAMPLE_NAMES: [&str; 7] = ["next_expert", "next_rb", "init", "rb_expert", "bellman", "bc", "self"];
+pub const SAMPLE_NAMES: [&str; 7] = [
+    "next_expert",
+    "next_rb",
+    "init",
+    "rb_expert",
+    "bellman",
+    "bc",
+    "self",
+];
 
 /// The four state batches of a [`crate::Batch`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -106,7 +114,16 @@ pub struct Plan {
 }
 
 impl Plan {
-    pub fn new(obs: usize, act: usize, hidden: usize, sigmoid: bool, gamma: f64, alpha: f64, w: [f64; 7], share: bool) -> Self {
+    pub fn new(
+        obs: usize,
+        act: usize,
+        hidden: usize,
+        sigmoid: bool,
+        gamma: f64,
+        alpha: f64,
+        w: [f64; 7],
+        share: bool,
+    ) -> Self {
         let on = |k: usize| w[k] != 0.0;
         let mut pi_blocks = Vec::new();
         let mut block_of = [None; 7];
@@ -144,7 +161,18 @@ impl Plan {
         let ce = next(on(0), &mut count);
         let cr = next(on(1), &mut count);
         let re = next(on(2), &mut count);
-        let nu = NuBlocks { e: 0, next_e: 1, init: 2, r: 3, next_r: 4, ce, cr, re, gp: count, count: count + 2 };
+        let nu = NuBlocks {
+            e: 0,
+            next_e: 1,
+            init: 2,
+            r: 3,
+            next_r: 4,
+            ce,
+            cr,
+            re,
+            gp: count,
+            count: count + 2,
+        };
         let any_sd = w.iter().any(|&x| x != 0.0);
         let mut tc = 0;
         let te = next(any_sd, &mut tc);
@@ -163,7 +191,12 @@ impl Plan {
             block_of,
             tgt_pi: on(1),
             nu,
-            tgt: TgtBlocks { e: te, r: tr, next: tn, count: tc },
+            tgt: TgtBlocks {
+                e: te,
+                r: tr,
+                next: tn,
+                count: tc,
+            },
         }
     }
 
@@ -250,5 +283,12 @@ pub struct Terms {
     pub pi_loss: f64,
 }
 
-pub const SD_TERM_NAMES: [&str; 7] =
-    ["expert_contrastive", "rb_contrastive", "rb_expert", "expert_mean", "bellman", "bc", "self_imitation"];
+pub const SD_TERM_NAMES: [&str; 7] = [
+    "expert_contrastive",
+    "rb_contrastive",
+    "rb_expert",
+    "expert_mean",
+    "bellman",
+    "bc",
+    "self_imitation",
+];

@@ -5,7 +5,15 @@ use std::fmt::Debug;
 
 /// A real scalar usable by faer's matmul and by our elementwise code.
 pub trait Real:
-    faer::traits::RealField + std::ops::Neg<Output = Self> + Copy + Default + Debug + Send + Sync + PartialOrd + 'static
+    faer::traits::RealField
+    + std::ops::Neg<Output = Self>
+    + Copy
+    + Default
+    + Debug
+    + Send
+    + Sync
+    + PartialOrd
+    + 'static
 {
     /// Converts a literal or an f64 hyper-parameter.
     fn lit(x: f64) -> Self;

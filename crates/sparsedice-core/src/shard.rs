@@ -162,7 +162,6 @@ impl<T: Real> Shard<T> {
         }
     }
 
-
     /// Rows of block `k` of a `[n, w]` stack.
     pub fn blk<'a>(&self, m: &'a [T], k: usize, w: usize) -> &'a [T] {
         &m[k * self.b * w..(k + 1) * self.b * w]
@@ -200,8 +199,16 @@ impl<T: Real> Shard<T> {
                 row[s..].copy_from_slice(&ac[i * a..(i + 1) * a]);
             }
         };
-        let (es, ea, es2) = (rows_of(inp.expert_s, self.r0, self.b, s), rows_of(inp.expert_a, self.r0, self.b, a), rows_of(inp.expert_s2, self.r0, self.b, s));
-        let (rs, ra, rs2) = (rows_of(inp.rb_s, self.r0, self.b, s), rows_of(inp.rb_a, self.r0, self.b, a), rows_of(inp.rb_s2, self.r0, self.b, s));
+        let (es, ea, es2) = (
+            rows_of(inp.expert_s, self.r0, self.b, s),
+            rows_of(inp.expert_a, self.r0, self.b, a),
+            rows_of(inp.expert_s2, self.r0, self.b, s),
+        );
+        let (rs, ra, rs2) = (
+            rows_of(inp.rb_s, self.r0, self.b, s),
+            rows_of(inp.rb_a, self.r0, self.b, a),
+            rows_of(inp.rb_s2, self.r0, self.b, s),
+        );
         let pia = &self.pi.a;
         let ab = |smp: Sample| &pia[pa(smp)..pa(smp) + b * a];
         fill(&mut self.x, nb.e, es, ea);
@@ -210,28 +217,43 @@ impl<T: Real> Shard<T> {
         fill(&mut self.x, nb.r, rs, ra);
         fill(&mut self.x, nb.next_r, rs2, ab(Sample::NextRb));
         if let Some(k) = nb.ce {
-            fill(&mut self.x, k, es, rows_of(inp.contrast_a, self.r0, self.b, a));
+            fill(
+                &mut self.x,
+                k,
+                es,
+                rows_of(inp.contrast_a, self.r0, self.b, a),
+            );
         }
         if let Some(k) = nb.cr {
-            fill(&mut self.x, k, rs, rows_of(inp.uniform_a, self.r0, self.b, a));
+            fill(
+                &mut self.x,
+                k,
+                rs,
+                rows_of(inp.uniform_a, self.r0, self.b, a),
+            );
         }
         if let Some(k) = nb.re {
             fill(&mut self.x, k, rs, ab(Sample::RbExpert));
         }
         // GP interpolations: X = u x_expert-side + (1 − u) x_replay-side, row by row.
         let u = rows_of(inp.gp_u, self.r0, self.b, 1);
-        for (half, (ke, kr)) in [(nb.e, nb.r), (nb.next_e, nb.next_r)].into_iter().enumerate() {
+        for (half, (ke, kr)) in [(nb.e, nb.r), (nb.next_e, nb.next_r)]
+            .into_iter()
+            .enumerate()
+        {
             for i in 0..b {
                 let (ui, vi) = (u[i], T::lit(1.0) - u[i]);
                 let dst = (nb.gp + half) * b + i;
                 for j in 0..d {
-                    self.x[dst * d + j] = ui * self.x[(ke * b + i) * d + j] + vi * self.x[(kr * b + i) * d + j];
+                    self.x[dst * d + j] =
+                        ui * self.x[(ke * b + i) * d + j] + vi * self.x[(kr * b + i) * d + j];
                 }
             }
         }
         // 3. ν forward over the whole stack
         let n = nb.count * b;
-        nets.nu.forward(&self.x, n, &mut self.h1, &mut self.h2, &mut self.f);
+        nets.nu
+            .forward(&self.x, n, &mut self.h1, &mut self.h2, &mut self.f);
         for i in 0..n {
             let f = self.f[i];
             if plan.sigmoid {
@@ -246,16 +268,27 @@ impl<T: Real> Shard<T> {
         // 4. unit backward: δ2, δ1, and q = ∂f/∂x where it is needed
         let w2 = nets.nu.w(2);
         let zero = T::lit(0.0);
-        for (drow, hrow) in self.d2[..n * h].chunks_exact_mut(h).zip(self.h2.chunks_exact(h)) {
+        for (drow, hrow) in self.d2[..n * h]
+            .chunks_exact_mut(h)
+            .zip(self.h2.chunks_exact(h))
+        {
             for ((o, &hh), &w) in drow.iter_mut().zip(hrow).zip(w2) {
                 *o = if hh > zero { w } else { zero };
             }
         }
-        gemm(&mut self.d1[..n * h], linalg::n(&self.d2, n, h), linalg::t(nets.nu.w(1), h, h), false);
+        gemm(
+            &mut self.d1[..n * h],
+            linalg::n(&self.d2, n, h),
+            linalg::t(nets.nu.w(1), h, h),
+            false,
+        );
         relu_mask(&mut self.d1[..n * h], &self.h1[..n * h]);
         let w0 = nets.nu.w(0);
         let w0_act = &w0[s * h..d * h];
-        for k in [Some(nb.next_e), Some(nb.init), Some(nb.next_r), nb.re].into_iter().flatten() {
+        for k in [Some(nb.next_e), Some(nb.init), Some(nb.next_r), nb.re]
+            .into_iter()
+            .flatten()
+        {
             gemm(
                 &mut self.ga[k * b * a..(k + 1) * b * a],
                 linalg::n(&self.d1[k * b * h..(k + 1) * b * h], b, h),
@@ -264,9 +297,18 @@ impl<T: Real> Shard<T> {
             );
         }
         let gp0 = nb.gp * b;
-        gemm(&mut self.gq_unit, linalg::n(&self.d1[gp0 * h..(gp0 + 2 * b) * h], 2 * b, h), linalg::t(w0, d, h), false);
+        gemm(
+            &mut self.gq_unit,
+            linalg::n(&self.d1[gp0 * h..(gp0 + 2 * b) * h], 2 * b, h),
+            linalg::t(w0, d, h),
+            false,
+        );
         for i in 0..2 * b {
-            self.gp_norm[i] = valuedice::gp_norm(&self.gq_unit[i * d..(i + 1) * d], self.c[gp0 + i], plan.gp_eps);
+            self.gp_norm[i] = valuedice::gp_norm(
+                &self.gq_unit[i * d..(i + 1) * d],
+                self.c[gp0 + i],
+                plan.gp_eps,
+            );
         }
         // 5. target ν (forward only)
         let tb = &plan.tgt;
@@ -281,7 +323,8 @@ impl<T: Real> Shard<T> {
                 fill(&mut self.tx, k, rs2, ab(Sample::Bellman));
             }
             let nt = tb.count * b;
-            nets.tgt_nu.forward(&self.tx, nt, &mut self.th1, &mut self.th2, &mut self.tv);
+            nets.tgt_nu
+                .forward(&self.tx, nt, &mut self.th1, &mut self.th2, &mut self.tv);
             if plan.sigmoid {
                 for v in &mut self.tv[..nt] {
                     *v = sigmoid(*v);
@@ -312,7 +355,10 @@ impl<T: Real> Shard<T> {
         self.up_pi.fill(zero);
 
         // 1. per-row upstreams ∂loss/∂ν_i for both losses
-        for (up, c_nl, c_lin) in [(true, co.nu_nonlinear, co.nu_linear), (false, co.pi_nonlinear, co.pi_linear)] {
+        for (up, c_nl, c_lin) in [
+            (true, co.nu_nonlinear, co.nu_linear),
+            (false, co.pi_nonlinear, co.pi_linear),
+        ] {
             let buf = if up { &mut self.up_nu } else { &mut self.up_pi };
             let (ue, rest) = buf.split_at_mut(b);
             let (ue2, rest) = rest.split_at_mut(b);
@@ -327,7 +373,13 @@ impl<T: Real> Shard<T> {
                 plan.gamma,
                 plan.alpha,
                 bt,
-                [vb(nb.e), vb(nb.next_e), vb(nb.init), vb(nb.r), vb(nb.next_r)],
+                [
+                    vb(nb.e),
+                    vb(nb.next_e),
+                    vb(nb.init),
+                    vb(nb.r),
+                    vb(nb.next_r),
+                ],
                 [ue, ue2, u0, ur, ur2],
             );
         }
@@ -337,18 +389,48 @@ impl<T: Real> Shard<T> {
         let v = &self.v;
         let vb = |k: usize| &v[k * b..(k + 1) * b];
         if let (Some(k), Some(t)) = (nb.ce, tv(tb.e)) {
-            sparsedice::hinge_upstream(vb(k), |i| t[i], co.nu_sd[0], bt, &mut self.up_nu[k * b..(k + 1) * b]);
+            sparsedice::hinge_upstream(
+                vb(k),
+                |i| t[i],
+                co.nu_sd[0],
+                bt,
+                &mut self.up_nu[k * b..(k + 1) * b],
+            );
         }
         if let (Some(k), Some(t)) = (nb.cr, tv(tb.r)) {
-            sparsedice::hinge_upstream(vb(k), |i| t[i], co.nu_sd[1], bt, &mut self.up_nu[k * b..(k + 1) * b]);
+            sparsedice::hinge_upstream(
+                vb(k),
+                |i| t[i],
+                co.nu_sd[1],
+                bt,
+                &mut self.up_nu[k * b..(k + 1) * b],
+            );
         }
         if let Some(k) = nb.re {
-            sparsedice::hinge_upstream(vb(k), |_| mu_d, co.nu_sd[2], bt, &mut self.up_nu[k * b..(k + 1) * b]);
-            sparsedice::hinge_upstream(vb(k), |_| mu_d, co.pi_rb_expert, bt, &mut self.up_pi[k * b..(k + 1) * b]);
+            sparsedice::hinge_upstream(
+                vb(k),
+                |_| mu_d,
+                co.nu_sd[2],
+                bt,
+                &mut self.up_nu[k * b..(k + 1) * b],
+            );
+            sparsedice::hinge_upstream(
+                vb(k),
+                |_| mu_d,
+                co.pi_rb_expert,
+                bt,
+                &mut self.up_pi[k * b..(k + 1) * b],
+            );
         }
         if plan.on(3) {
             let k = nb.e;
-            sparsedice::square_upstream(vb(k), |_| mu_d, co.nu_sd[3], bt, &mut self.up_nu[k * b..(k + 1) * b]);
+            sparsedice::square_upstream(
+                vb(k),
+                |_| mu_d,
+                co.nu_sd[3],
+                bt,
+                &mut self.up_nu[k * b..(k + 1) * b],
+            );
         }
         if let Some(t) = tv(tb.next) {
             let k = nb.r;
@@ -373,7 +455,9 @@ impl<T: Real> Shard<T> {
                 nb.re.map(|k| (k, Sample::RbExpert)),
             ];
             for (k, smp) in links.into_iter().flatten() {
-                let Some(pb) = plan.block_of[smp as usize] else { continue };
+                let Some(pb) = plan.block_of[smp as usize] else {
+                    continue;
+                };
                 for i in 0..b {
                     let row = k * b + i;
                     let scale = self.up_pi[row] * self.c[row];
@@ -383,17 +467,31 @@ impl<T: Real> Shard<T> {
                     }
                 }
             }
-            for (smp, target, c) in [(Sample::Bc, inp.expert_a, co.pi_bc), (Sample::SelfImit, inp.rb_a, co.pi_self)] {
+            for (smp, target, c) in [
+                (Sample::Bc, inp.expert_a, co.pi_bc),
+                (Sample::SelfImit, inp.rb_a, co.pi_self),
+            ] {
                 if let (Some(pb), true) = (plan.block_of[smp as usize], c != 0.0) {
                     let r = pb * b * a..(pb + 1) * b * a;
                     let t = &target[self.r0 * a..(self.r0 + b) * a];
-                    sparsedice::imitation_upstream(&self.pi.a[r.clone()], t, c, bt, &mut self.pi.da[r]);
+                    sparsedice::imitation_upstream(
+                        &self.pi.a[r.clone()],
+                        t,
+                        c,
+                        bt,
+                        &mut self.pi.da[r],
+                    );
                 }
             }
             self.pi.backward(nets.pi, &mut self.g_pi);
         }
         if do_orth {
-            orth = crate::optim::orth_reg(&nets.pi.net, &mut self.g_pi, T::lit(co.pi_orth), &mut self.orth_scratch);
+            orth = crate::optim::orth_reg(
+                &nets.pi.net,
+                &mut self.g_pi,
+                T::lit(co.pi_orth),
+                &mut self.orth_scratch,
+            );
         }
 
         // 3. ν: GP rows' second-order pass, then one GEMM per kernel over all rows
@@ -421,9 +519,19 @@ impl<T: Real> Shard<T> {
                     zero
                 };
             }
-            gemm(&mut self.da_gp, linalg::n(&self.gq, 2 * b, d), linalg::n(nets.nu.w(0), d, h), false);
+            gemm(
+                &mut self.da_gp,
+                linalg::n(&self.gq, 2 * b, d),
+                linalg::n(nets.nu.w(0), d, h),
+                false,
+            );
             relu_mask(&mut self.da_gp, &self.h1[gp0 * h..(gp0 + 2 * b) * h]);
-            gemm(&mut self.dd2, linalg::n(&self.da_gp, 2 * b, h), linalg::n(nets.nu.w(1), h, h), false);
+            gemm(
+                &mut self.dd2,
+                linalg::n(&self.da_gp, 2 * b, h),
+                linalg::n(nets.nu.w(1), h, h),
+                false,
+            );
         } else {
             self.uf[gp0..n].fill(zero);
         }
@@ -434,19 +542,24 @@ impl<T: Real> Shard<T> {
             let gb0 = &mut gw[o[1]..o[2]];
             for row in 0..n {
                 let u = self.uf[row];
-                let (h1r, h2r) = (&self.h1[row * h..(row + 1) * h], &self.h2[row * h..(row + 1) * h]);
+                let (h1r, h2r) = (
+                    &self.h1[row * h..(row + 1) * h],
+                    &self.h2[row * h..(row + 1) * h],
+                );
                 let l1 = &mut self.l1[row * h..(row + 1) * h];
                 let l0 = &mut self.l0[row * d..(row + 1) * d];
                 let xr = &self.x[row * d..(row + 1) * d];
                 if row >= gp0 && use_gp {
                     let i = row - gp0;
-                    for ((o, &x), &y) in l1.iter_mut().zip(h1r).zip(&self.da_gp[i * h..(i + 1) * h]) {
+                    for ((o, &x), &y) in l1.iter_mut().zip(h1r).zip(&self.da_gp[i * h..(i + 1) * h])
+                    {
                         *o = u * x + y;
                     }
                     for ((o, &x), &y) in l0.iter_mut().zip(xr).zip(&self.gq[i * d..(i + 1) * d]) {
                         *o = u * x + y;
                     }
-                    for ((o, &hh), &y) in gw2.iter_mut().zip(h2r).zip(&self.dd2[i * h..(i + 1) * h]) {
+                    for ((o, &hh), &y) in gw2.iter_mut().zip(h2r).zip(&self.dd2[i * h..(i + 1) * h])
+                    {
                         if hh > zero {
                             *o += y;
                         }
@@ -478,8 +591,18 @@ impl<T: Real> Shard<T> {
                 }
             }
         }
-        gemm(self.g_nu.w_mut(1), linalg::t(&self.l1, n, h), linalg::n(&self.d2, n, h), true);
-        gemm(self.g_nu.w_mut(0), linalg::t(&self.l0, n, d), linalg::n(&self.d1, n, h), true);
+        gemm(
+            self.g_nu.w_mut(1),
+            linalg::t(&self.l1, n, h),
+            linalg::n(&self.d2, n, h),
+            true,
+        );
+        gemm(
+            self.g_nu.w_mut(0),
+            linalg::t(&self.l0, n, d),
+            linalg::n(&self.d1, n, h),
+            true,
+        );
         orth
     }
 }

@@ -26,7 +26,11 @@ fn hinge<T: Real>(x: T) -> T {
 
 /// `[1 if x > 0 else 0]`.
 fn step<T: Real>(x: T) -> T {
-    if x > T::lit(0.0) { T::lit(1.0) } else { T::lit(0.0) }
+    if x > T::lit(0.0) {
+        T::lit(1.0)
+    } else {
+        T::lit(0.0)
+    }
 }
 
 /// `μ_D = mean ν_t(s*, a*)`.
@@ -36,11 +40,20 @@ pub fn mu_d<T: Real>(tgt_expert: &[T]) -> T {
 
 /// Term 1 or 2 (or 3 with `reference` all μ_D): `mean max(0, ν_i − ref_i)`.
 pub fn hinge_value<T: Real>(nu: &[T], reference: impl Fn(usize) -> T) -> T {
-    mean(nu.iter().enumerate().map(|(i, &v)| hinge(v - reference(i))), nu.len())
+    mean(
+        nu.iter().enumerate().map(|(i, &v)| hinge(v - reference(i))),
+        nu.len(),
+    )
 }
 
 /// Upstream of a hinge term: `∂/∂ν_i = c [ν_i > ref_i] / B`.
-pub fn hinge_upstream<T: Real>(nu: &[T], reference: impl Fn(usize) -> T, c: f64, b_total: usize, up: &mut [T]) {
+pub fn hinge_upstream<T: Real>(
+    nu: &[T],
+    reference: impl Fn(usize) -> T,
+    c: f64,
+    b_total: usize,
+    up: &mut [T],
+) {
     let k = T::lit(c / b_total as f64);
     for (i, (u, &v)) in up.iter_mut().zip(nu).enumerate() {
         *u += k * step(v - reference(i));
@@ -59,7 +72,13 @@ pub fn square_value<T: Real>(nu: &[T], target: impl Fn(usize) -> T) -> T {
 }
 
 /// Upstream of a squared term: `∂/∂ν_i = c · 2(ν_i − target_i) / B`.
-pub fn square_upstream<T: Real>(nu: &[T], target: impl Fn(usize) -> T, c: f64, b_total: usize, up: &mut [T]) {
+pub fn square_upstream<T: Real>(
+    nu: &[T],
+    target: impl Fn(usize) -> T,
+    c: f64,
+    b_total: usize,
+    up: &mut [T],
+) {
     let k = T::lit(2.0 * c / b_total as f64);
     for (i, (u, &v)) in up.iter_mut().zip(nu).enumerate() {
         *u += k * (v - target(i));

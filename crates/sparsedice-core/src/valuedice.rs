@@ -40,13 +40,23 @@ pub fn diff<T: Real>(nu: T, nu_next: T, gamma: T) -> T {
 }
 
 /// Values over the whole batch (`B` rows per slice, global order).
-pub fn values<T: Real>(ne: &[T], ne2: &[T], n0: &[T], nr: &[T], nr2: &[T], gamma: f64, alpha: f64) -> Dice<T> {
+pub fn values<T: Real>(
+    ne: &[T],
+    ne2: &[T],
+    n0: &[T],
+    nr: &[T],
+    nr2: &[T],
+    gamma: f64,
+    alpha: f64,
+) -> Dice<T> {
     let b = ne.len();
     let g = T::lit(gamma);
     let (pe, pr) = (T::lit((1.0 - alpha) / b as f64), T::lit(alpha / b as f64));
     let de = || ne.iter().zip(ne2).map(move |(&x, &y)| diff(x, y, g));
     let dr = || nr.iter().zip(nr2).map(move |(&x, &y)| diff(x, y, g));
-    let max = de().chain(dr()).fold(T::lit(f64::NEG_INFINITY), |m, d| m.max(d));
+    let max = de()
+        .chain(dr())
+        .fold(T::lit(f64::NEG_INFINITY), |m, d| m.max(d));
     let (mut z, mut zd) = (T::lit(0.0), T::lit(0.0));
     for (p, d) in de().map(|d| (pe, d)).chain(dr().map(|d| (pr, d))) {
         let e = p * (d - max).exp();
@@ -57,7 +67,12 @@ pub fn values<T: Real>(ne: &[T], ne2: &[T], n0: &[T], nr: &[T], nr2: &[T], gamma
     let mean0 = n0.iter().fold(T::lit(0.0), |s, &x| s + x) * inv_b;
     let mean_dr = dr().fold(T::lit(0.0), |s, d| s + d) * inv_b;
     let linear = T::lit(1.0 - alpha) * T::lit(1.0 - gamma) * mean0 + T::lit(alpha) * mean_dr;
-    Dice { nonlinear: zd / z, linear, max, z }
+    Dice {
+        nonlinear: zd / z,
+        linear,
+        max,
+        z,
+    }
 }
 
 /// Adds `c_nl·∂nonlinear/∂ν_i + c_lin·∂linear/∂ν_i` to the upstream of each row of the five
@@ -114,23 +129,34 @@ pub fn weight<T: Real>(dice: &Dice<T>, d: T, prior: f64) -> T {
 /// `‖c q + ε·1‖₂` for one GP row (`q` = ∂f/∂X, `c` = σ′(f) or 1).
 pub fn gp_norm<T: Real>(q: &[T], c: T, eps: f64) -> T {
     let e = T::lit(eps);
-    q.iter().fold(T::lit(0.0), |s, &x| {
-        let r = c * x + e;
-        s + r * r
-    })
-    .sqrt()
+    q.iter()
+        .fold(T::lit(0.0), |s, &x| {
+            let r = c * x + e;
+            s + r * r
+        })
+        .sqrt()
 }
 
 /// `GP = mean_i (n_i − 1)²`.
 pub fn gp_value<T: Real>(norms: &[T]) -> T {
-    let s = norms.iter().fold(T::lit(0.0), |s, &n| s + (n - T::lit(1.0)) * (n - T::lit(1.0)));
+    let s = norms.iter().fold(T::lit(0.0), |s, &n| {
+        s + (n - T::lit(1.0)) * (n - T::lit(1.0))
+    });
     s / T::lit(norms.len() as f64)
 }
 
 /// Backward of `κ·GP` for one row into `g = c q` (q the unit input gradient):
 /// `Γ = κ (2/N)(n − 1)/n · (c q + ε)` = ∂/∂g; writes `∂/∂q = c Γ` into `gq` and returns
 /// `∂/∂c = Γ·q` (nonzero path only with the sigmoid).
-pub fn gp_row_backward<T: Real>(q: &[T], c: T, norm: T, eps: f64, kappa: f64, n_total: usize, gq: &mut [T]) -> T {
+pub fn gp_row_backward<T: Real>(
+    q: &[T],
+    c: T,
+    norm: T,
+    eps: f64,
+    kappa: f64,
+    n_total: usize,
+    gq: &mut [T],
+) -> T {
     let s = T::lit(kappa * 2.0 / n_total as f64) * (norm - T::lit(1.0)) / norm;
     let e = T::lit(eps);
     let mut dc = T::lit(0.0);
