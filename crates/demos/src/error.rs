@@ -26,7 +26,7 @@ pub enum DemoError {
         array: String,
         reason: String,
     },
-    #[error("{}: array `{array}` has a non-finite value ({value}) at row {row}, column {col}", path.display())]
+    #[error("{}: array `{array}` has a non-finite value ({value:?}) at row {row}, column {col}", path.display())]
     NonFinite {
         path: PathBuf,
         array: String,

@@ -42,11 +42,123 @@ pub fn synthetic(k: usize, len: usize, obs: usize, act: usize, end: End) -> Traj
     Trajectory::new(obs, act, states, actions, next, end).unwrap()
 }
 
-/// A unique scratch directory under the target dir.
+/// A fresh scratch directory under the target dir, unique per call (tests run in parallel).
 pub fn scratch(name: &str) -> PathBuf {
-    let dir =
-        PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("{name}-{}", std::process::id()));
+    static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("demos-{name}-{}-{n}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
+}
+
+/// One raw `.npy` entry for hand-made (possibly broken) npz files.
+pub struct RawArray {
+    pub name: &'static str,
+    pub descr: &'static str,
+    pub shape: Vec<usize>,
+    pub data: Vec<u8>,
+    pub fortran: bool,
+}
+
+impl RawArray {
+    pub fn f4(name: &'static str, shape: Vec<usize>, values: &[f32]) -> Self {
+        Self {
+            name,
+            descr: "<f4",
+            shape,
+            data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            fortran: false,
+        }
+    }
+    pub fn f8(name: &'static str, shape: Vec<usize>, values: &[f64]) -> Self {
+        Self {
+            name,
+            descr: "<f8",
+            shape,
+            data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            fortran: false,
+        }
+    }
+    pub fn npy(&self) -> Vec<u8> {
+        let dims = if self.shape.len() == 1 {
+            format!("({},)", self.shape[0])
+        } else {
+            format!(
+                "({})",
+                self.shape
+                    .iter()
+                    .map(|d| d.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        };
+        let order = if self.fortran { "True" } else { "False" };
+        let mut h = format!(
+            "{{'descr': '{}', 'fortran_order': {order}, 'shape': {dims}, }}",
+            self.descr
+        );
+        while (10 + h.len() + 1) % 64 != 0 {
+            h.push(' ');
+        }
+        h.push('\n');
+        let mut out = b"\x93NUMPY\x01\x00".to_vec();
+        out.extend_from_slice(&(h.len() as u16).to_le_bytes());
+        out.extend_from_slice(h.as_bytes());
+        out.extend_from_slice(&self.data);
+        out
+    }
+}
+
+/// Writes `arrays` as an npz, deflated or stored.
+pub fn write_raw_npz(path: &std::path::Path, arrays: &[RawArray], compressed: bool) {
+    use std::io::Write;
+    let f = std::fs::File::create(path).unwrap();
+    let mut z = zip::ZipWriter::new(f);
+    let method = if compressed {
+        zip::CompressionMethod::Deflated
+    } else {
+        zip::CompressionMethod::Stored
+    };
+    for a in arrays {
+        let opts = zip::write::SimpleFileOptions::default().compression_method(method);
+        z.start_file(format!("{}.npy", a.name), opts).unwrap();
+        z.write_all(&a.npy()).unwrap();
+    }
+    z.finish().unwrap();
+}
+
+/// The four ValueDICE arrays (+ terminals) of `trajs`, as f32 raw arrays.
+pub fn raw_arrays(trajs: &[Trajectory]) -> Vec<RawArray> {
+    let (s, a) = (trajs[0].obs_dim(), trajs[0].act_dim());
+    let n: usize = trajs.iter().map(|t| t.len()).sum();
+    let cat = |f: fn(&Trajectory) -> &[f32]| -> Vec<f32> {
+        trajs.iter().flat_map(|t| f(t).iter().copied()).collect()
+    };
+    let mut dones = vec![];
+    let mut terms = vec![];
+    for t in trajs {
+        for i in 0..t.len() {
+            dones.push(if i + 1 == t.len() { 1.0 } else { 0.0 });
+            terms.push(if t.is_terminal_step(i) { 1.0 } else { 0.0 });
+        }
+    }
+    vec![
+        RawArray::f4("states", vec![n, s], &cat(Trajectory::states)),
+        RawArray::f4("actions", vec![n, a], &cat(Trajectory::actions)),
+        RawArray::f4("next_states", vec![n, s], &cat(Trajectory::next_states)),
+        RawArray::f4("dones", vec![n], &dones),
+        RawArray::f4("terminals", vec![n], &terms),
+    ]
+}
+
+/// Three small trajectories for a 4-step limit: lengths 4 (truncated), 3 (terminated), 4.
+pub fn small_set() -> (Vec<Trajectory>, EnvSpec) {
+    let trajs = vec![
+        synthetic(0, 4, 5, 2, End::Truncated),
+        synthetic(1, 3, 5, 2, End::Terminated),
+        synthetic(2, 4, 5, 2, End::Truncated),
+    ];
+    (trajs, EnvSpec::new("Tiny", 5, 2, 4))
 }
