@@ -52,7 +52,7 @@ fn a_changed_file_is_refused() {
     std::fs::write(&p, &bytes).unwrap();
     let e = manifest::load_verified(&p, &spec).unwrap_err().to_string();
     assert!(e.contains("Tiny-v2.npz: sha256"), "{e}");
-    assert!(e.contains(&format!("does not match")), "{e}");
+    assert!(e.contains("does not match"), "{e}");
     assert!(e.contains(&entry.sha256), "{e}");
 }
 
