@@ -1,1 +1,33 @@
-//! placeholder
+//! sparsedice trainer: everything that touches the outside world — config, demonstrations,
+//! samplers, the policy replay buffer, the training loop, evaluation, run directory,
+//! metrics, checkpoints, signals, progress bar. The `trainer` binary is a thin CLI over
+//! [`train`] and [`eval_policy`]; other programs and tests drive runs the same way.
+//!
+//! ```no_run
+//! use trainer::{Config, EnvRegistry, TrainOptions, train};
+//! let cfg = Config::load("configs/quickstart.yaml".as_ref())?;
+//! let outcome = train(&cfg, &TrainOptions::default(), &EnvRegistry::builtin())?;
+//! # Ok::<(), trainer::TrainError>(())
+//! ```
+
+pub mod atomic;
+pub mod checkpoint;
+pub mod config;
+mod count;
+pub mod error;
+pub mod expert;
+pub mod metrics;
+pub mod policy;
+pub mod registry;
+pub mod replay;
+pub mod rundir;
+pub mod signals;
+pub mod train;
+
+pub use checkpoint::{Checkpoint, LoopState};
+pub use config::{Config, EnvConfig, OffsetConfig, SamplerConfig};
+pub use error::{Result, TrainError, exit_code};
+pub use policy::{PolicyFile, Rollouts};
+pub use registry::EnvRegistry;
+pub use replay::ReplayBuffer;
+pub use train::{Outcome, TrainOptions, eval_policy, train};

@@ -1,1 +1,175 @@
-fn main() {}
+//! `trainer CONFIG` / `trainer train CONFIG` / `trainer eval POLICY`.
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use trainer::{Config, EnvConfig, EnvRegistry, Outcome, TrainError, TrainOptions, exit_code};
+
+#[derive(Parser)]
+#[command(
+    name = "trainer",
+    version,
+    about = "Imitation learning from sparse demonstrations (BC, ValueDICE, SparseDice)",
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
+    #[command(flatten)]
+    train: TrainArgs,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Train (or resume) the run a config describes.
+    Train(TrainArgs),
+    /// Roll out an exported policy (policy.json) with deterministic actions.
+    Eval(EvalArgs),
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    /// YAML config file (see docs/trainer.md).
+    #[arg(required = true)]
+    config: Option<PathBuf>,
+    /// Override `seed`.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Override `demos` (a ValueDICE npz file).
+    #[arg(long)]
+    demos: Option<PathBuf>,
+    /// Override `demos_dir` (a directory with <Env>-v2.npz, e.g. a mirror).
+    #[arg(long)]
+    demos_dir: Option<PathBuf>,
+    /// Override the run directory.
+    #[arg(long)]
+    run_dir: Option<PathBuf>,
+    /// Override `out_dir` (parent of the default run directory).
+    #[arg(long)]
+    out_dir: Option<PathBuf>,
+    /// No progress bar (one line per evaluation on stderr instead).
+    #[arg(long, short)]
+    quiet: bool,
+    /// Test hook: checkpoint and exit (code 130) once this many env steps are done.
+    #[arg(long, hide = true)]
+    stop_after_env_steps: Option<u64>,
+    /// Test hook: poison the inputs of this update with NaN.
+    #[arg(long, hide = true)]
+    inject_nan_at_update: Option<u64>,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    /// An exported policy (policy.json or policy_best.json in a run directory).
+    policy: PathBuf,
+    /// Environment (default: the one the policy was trained on).
+    #[arg(long)]
+    env: Option<String>,
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// Seed of the first episode's reset (the training loop evaluates with seed + 1).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Ant: the 27-dim observation without contact forces.
+    #[arg(long)]
+    no_ant_contact_forces: bool,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+fn run_train(a: TrainArgs) -> Result<i32, TrainError> {
+    let Some(path) = a.config else {
+        return Ok(exit_code::USAGE);
+    };
+    let mut cfg = Config::load(&path)?;
+    if let Some(s) = a.seed {
+        cfg.seed = s;
+    }
+    if a.demos.is_some() {
+        cfg.demos = a.demos;
+    }
+    if let Some(d) = a.demos_dir {
+        cfg.demos_dir = d;
+    }
+    if let Some(d) = a.out_dir {
+        cfg.out_dir = d;
+    }
+    let opts = TrainOptions {
+        config_path: Some(path),
+        run_dir: a.run_dir,
+        progress: !a.quiet,
+        handle_signals: true,
+        stop_after_env_steps: a.stop_after_env_steps,
+        inject_nan_at_update: a.inject_nan_at_update,
+    };
+    Ok(match trainer::train(&cfg, &opts, &EnvRegistry::builtin())? {
+        Outcome::Completed { run_dir, final_return, best_return } => {
+            eprintln!(
+                "done: {} (final eval return {final_return:.1}, best {best_return:.1})",
+                run_dir.display()
+            );
+            exit_code::OK
+        }
+        Outcome::AlreadyComplete { run_dir } => {
+            eprintln!("{} is already complete; nothing to do", run_dir.display());
+            exit_code::OK
+        }
+        Outcome::Interrupted { run_dir, env_step, signal } => {
+            let by = signal.map_or("stop_after_env_steps", trainer::signals::name);
+            eprintln!(
+                "stopped by {by} at env step {env_step}; checkpoint in {}; rerun the same command to resume",
+                run_dir.display()
+            );
+            exit_code::INTERRUPTED
+        }
+    })
+}
+
+fn run_eval(a: EvalArgs) -> Result<i32, TrainError> {
+    let env_cfg = EnvConfig { ant_contact_forces: !a.no_ant_contact_forces, ..EnvConfig::default() };
+    let r = trainer::eval_policy(&a.policy, a.env.as_deref(), a.episodes, a.seed, &env_cfg, &EnvRegistry::builtin())?;
+    let s = r.summary();
+    if a.json {
+        let v = serde_json::json!({
+            "episodes": r.returns.len(), "return_mean": s.return_mean, "return_std": s.return_std,
+            "return_min": s.return_min, "return_max": s.return_max, "length_mean": s.length_mean,
+            "returns": r.returns, "lengths": r.lengths,
+        });
+        println!("{v}");
+    } else {
+        println!(
+            "{} episodes: return {:.2} ± {:.2} (min {:.2}, max {:.2}), length {:.1}",
+            r.returns.len(),
+            s.return_mean,
+            s.return_std,
+            s.return_min,
+            s.return_max,
+            s.length_mean
+        );
+    }
+    Ok(exit_code::OK)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.cmd {
+        Some(Cmd::Train(a)) => run_train(a),
+        Some(Cmd::Eval(a)) => run_eval(a),
+        None => run_train(cli.train),
+    };
+    let code = match result {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            let mut src = std::error::Error::source(&e);
+            while let Some(s) = src {
+                eprintln!("  caused by: {s}");
+                src = s.source();
+            }
+            e.exit_code()
+        }
+    };
+    ExitCode::from(code as u8)
+}

@@ -1,0 +1,395 @@
+//! The run configuration: one YAML file, every key optional with a documented default
+//! (docs/trainer.md lists them), unknown keys rejected with their line and column.
+
+use crate::count;
+use crate::error::{Result, TrainError};
+use serde::{Deserialize, Serialize};
+use sparsedice_core::{Algo, HyperParams};
+use std::path::{Path, PathBuf};
+
+/// How the expert trajectories are thinned into a sparse demonstration (spec §3.1, §5.2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum SamplerConfig {
+    /// Keep every step.
+    Dense,
+    /// Keep each step independently with probability `p`.
+    Uniform { p: f64 },
+    /// Keep every `t`-th step, starting at `offset` (a number, or `random` per trajectory).
+    Periodic {
+        #[serde(deserialize_with = "count::u64")]
+        t: u64,
+        #[serde(default)]
+        offset: OffsetConfig,
+    },
+    /// Cut into windows of `len` steps and keep each window with probability `p`.
+    Snippets {
+        #[serde(deserialize_with = "count::u64")]
+        len: u64,
+        p: f64,
+    },
+    /// Diversity protocol: subsample the `num_trajectories` sources so that the expected total
+    /// number of examples is `budget`.
+    Diversity { budget: f64 },
+}
+
+/// Offset of the first kept step of `periodic`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum OffsetConfig {
+    /// The same offset for every trajectory (default 0).
+    Fixed(u64),
+    /// Drawn uniformly in [0, t) per trajectory.
+    Random,
+}
+
+impl Default for OffsetConfig {
+    fn default() -> Self {
+        OffsetConfig::Fixed(0)
+    }
+}
+
+impl Serialize for OffsetConfig {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        match self {
+            OffsetConfig::Fixed(n) => s.serialize_u64(*n),
+            OffsetConfig::Random => s.serialize_str("random"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for OffsetConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = OffsetConfig;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a step offset (0, 1, ...) or `random`")
+            }
+            fn visit_u64<E: serde::de::Error>(self, v: u64) -> std::result::Result<Self::Value, E> {
+                Ok(OffsetConfig::Fixed(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> std::result::Result<Self::Value, E> {
+                u64::try_from(v)
+                    .map_err(|_| E::custom(format!("offset must be >= 0, got {v}")))
+                    .and_then(|v| self.visit_u64(v))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> std::result::Result<Self::Value, E> {
+                if v == "random" {
+                    Ok(OffsetConfig::Random)
+                } else {
+                    Err(E::custom(format!("offset must be a number or `random`, got `{v}`")))
+                }
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// Options passed to the environment constructor.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EnvConfig {
+    /// Ant only: the 111-dim observation with contact forces (the ValueDICE `Ant-v2` layout).
+    pub ant_contact_forces: bool,
+    /// Episodes end when the robot is unhealthy (Gymnasium's default).
+    pub terminate_when_unhealthy: bool,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        EnvConfig { ant_contact_forces: true, terminate_when_unhealthy: true }
+    }
+}
+
+/// Everything that defines a run. Field docs are the user documentation's source.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Environment name: Hopper, HalfCheetah, Walker2d, Ant (optionally with `-v4`), or a name a
+    /// library user registered.
+    pub env: String,
+    pub env_options: EnvConfig,
+    /// `bc`, `valuedice` or `sparsedice`.
+    pub algo: Algo,
+    /// Seeds everything: trajectory choice, subsampling, learner, loop, train env (`seed`) and
+    /// evaluation env (`seed + 1`).
+    #[serde(deserialize_with = "count::u64")]
+    pub seed: u64,
+    /// Demonstration file (ValueDICE npz). Default: `<demos_dir>/<Env>-v2.npz`.
+    pub demos: Option<PathBuf>,
+    /// Directory holding `<Env>-v2.npz` (what `cargo xtask fetch-demos` writes, or a mirror).
+    pub demos_dir: PathBuf,
+    /// How many expert trajectories to draw (at random, seeded) from the file.
+    #[serde(deserialize_with = "count::usize")]
+    pub num_trajectories: usize,
+    pub sampler: SamplerConfig,
+    /// Total environment steps (for `bc`: loop iterations, no env interaction).
+    #[serde(deserialize_with = "count::u64")]
+    pub max_env_steps: u64,
+    /// Learner updates per environment step once training has started.
+    #[serde(deserialize_with = "count::u64")]
+    pub updates_per_step: u64,
+    /// The first `random_steps` env steps take uniform random actions.
+    #[serde(deserialize_with = "count::u64")]
+    pub random_steps: u64,
+    /// Updates start once this many env steps are in the replay buffer.
+    #[serde(deserialize_with = "count::u64")]
+    pub start_training: u64,
+    /// Rows per expert batch and per replay batch.
+    #[serde(deserialize_with = "count::usize")]
+    pub batch_size: usize,
+    /// Std of the Gaussian noise added to the mode action while acting (then clipped to [-1, 1]).
+    pub action_noise: f64,
+    /// Absorbing->absorbing transitions added to the replay buffer after a termination.
+    #[serde(deserialize_with = "count::usize")]
+    pub absorbing_per_episode: usize,
+    /// Replay capacity in transitions (oldest overwritten); null = keep everything.
+    #[serde(deserialize_with = "count::opt_u64")]
+    pub replay_capacity: Option<u64>,
+    /// Evaluate every this many env steps (and at step 0 and at the end).
+    #[serde(deserialize_with = "count::u64")]
+    pub eval_interval: u64,
+    /// Deterministic (mode) episodes per evaluation.
+    #[serde(deserialize_with = "count::usize")]
+    pub eval_episodes: usize,
+    /// Write a checkpoint every this many env steps (0 = only at the end and on a signal).
+    #[serde(deserialize_with = "count::u64")]
+    pub checkpoint_interval: u64,
+    /// Run directory. Default: `<out_dir>/<config file stem>-s<seed>`.
+    pub run_dir: Option<PathBuf>,
+    /// Parent of the default run directory.
+    pub out_dir: PathBuf,
+    /// Learner hyper-parameters (networks, optimisers, regularizer weights; see
+    /// sparsedice-core's `HyperParams`).
+    pub learner: HyperParams,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            env: "Hopper".into(),
+            env_options: EnvConfig::default(),
+            algo: Algo::SparseDice,
+            seed: 0,
+            demos: None,
+            demos_dir: PathBuf::from("data/demos"),
+            num_trajectories: 10,
+            sampler: SamplerConfig::Dense,
+            max_env_steps: 100_000,
+            updates_per_step: 5,
+            random_steps: 2000,
+            start_training: 1000,
+            batch_size: 256,
+            action_noise: 0.1,
+            absorbing_per_episode: 10,
+            replay_capacity: None,
+            eval_interval: 1000,
+            eval_episodes: 10,
+            checkpoint_interval: 10_000,
+            run_dir: None,
+            out_dir: PathBuf::from("runs"),
+            learner: HyperParams::default(),
+        }
+    }
+}
+
+/// Strip a `-vN` suffix: `Hopper-v4` -> `Hopper`.
+pub fn env_base_name(env: &str) -> &str {
+    match env.rsplit_once("-v") {
+        Some((base, v)) if !v.is_empty() && v.chars().all(|c| c.is_ascii_digit()) => base,
+        _ => env,
+    }
+}
+
+impl Config {
+    /// Parse YAML text; `origin` names the source in errors.
+    pub fn from_yaml(text: &str, origin: &str) -> Result<Config> {
+        let cfg: Config = serde_norway::from_str(text).map_err(|e| TrainError::Config {
+            path: origin.to_string(),
+            message: yaml_message(&e),
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Read and parse a YAML file.
+    pub fn load(path: &Path) -> Result<Config> {
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+        Config::from_yaml(&text, &path.display().to_string())
+    }
+
+    /// The resolved config as YAML (every key, defaults filled in).
+    pub fn to_yaml(&self) -> Result<String> {
+        serde_norway::to_string(self).map_err(|e| TrainError::Config {
+            path: "<resolved>".into(),
+            message: e.to_string(),
+        })
+    }
+
+    /// The demonstration file this run reads.
+    pub fn demos_path(&self) -> PathBuf {
+        match &self.demos {
+            Some(p) => p.clone(),
+            None => self.demos_dir.join(format!("{}-v2.npz", env_base_name(&self.env))),
+        }
+    }
+
+    /// The run directory, given the config file's path (its stem names the default directory).
+    pub fn run_dir_for(&self, config_path: Option<&Path>) -> PathBuf {
+        if let Some(d) = &self.run_dir {
+            return d.clone();
+        }
+        let stem = config_path
+            .and_then(|p| p.file_stem())
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| format!("{}-{}", env_base_name(&self.env), algo_name(self.algo)));
+        self.out_dir.join(format!("{stem}-s{}", self.seed))
+    }
+
+    /// Checks that do not need the env or the data; each error names its key.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |key: &'static str, message: String| Err(TrainError::Invalid { key, message });
+        if self.env.trim().is_empty() {
+            return bad("env", "must name an environment".into());
+        }
+        if self.num_trajectories == 0 {
+            return bad("num_trajectories", "must be at least 1".into());
+        }
+        if self.max_env_steps == 0 {
+            return bad("max_env_steps", "must be at least 1".into());
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size", "must be at least 1".into());
+        }
+        if self.eval_interval == 0 {
+            return bad("eval_interval", "must be at least 1".into());
+        }
+        if self.eval_episodes == 0 {
+            return bad("eval_episodes", "must be at least 1".into());
+        }
+        if !(self.action_noise.is_finite() && self.action_noise >= 0.0) {
+            return bad("action_noise", format!("must be finite and >= 0, got {}", self.action_noise));
+        }
+        if self.replay_capacity == Some(0) {
+            return bad("replay_capacity", "must be at least 1 (or null for unbounded)".into());
+        }
+        if self.algo != Algo::Bc && self.start_training == 0 {
+            return bad("start_training", "must be at least 1 (updates need replay data)".into());
+        }
+        match &self.sampler {
+            SamplerConfig::Uniform { p } | SamplerConfig::Snippets { p, .. }
+                if !(*p > 0.0 && *p <= 1.0) =>
+            {
+                bad("sampler.p", format!("must be in (0, 1], got {p}"))
+            }
+            SamplerConfig::Periodic { t: 0, .. } => bad("sampler.t", "must be at least 1".into()),
+            SamplerConfig::Snippets { len: 0, .. } => {
+                bad("sampler.len", "must be at least 1".into())
+            }
+            SamplerConfig::Diversity { budget } if !(*budget > 0.0 && budget.is_finite()) => {
+                bad("sampler.budget", format!("must be > 0, got {budget}"))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// The config-file name of an algorithm.
+pub fn algo_name(algo: Algo) -> &'static str {
+    match algo {
+        Algo::Bc => "bc",
+        Algo::ValueDice => "valuedice",
+        Algo::SparseDice => "sparsedice",
+    }
+}
+
+/// serde_norway's message already carries "at line L column C"; make sure it is there.
+fn yaml_message(e: &serde_norway::Error) -> String {
+    let msg = e.to_string();
+    match e.location() {
+        Some(loc) if !msg.contains("line") => {
+            format!("{msg} (line {} column {})", loc.line(), loc.column())
+        }
+        _ => msg,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_is_all_defaults() {
+        let c = Config::from_yaml("{}", "t").unwrap();
+        assert_eq!(c.env, "Hopper");
+        assert_eq!(c.max_env_steps, 100_000);
+        assert_eq!(c.updates_per_step, 5);
+        assert_eq!(c.demos_path(), PathBuf::from("data/demos/Hopper-v2.npz"));
+    }
+
+    #[test]
+    fn counts_and_sampler_parse() {
+        let c = Config::from_yaml(
+            "env: Walker2d-v4\nmax_env_steps: 5e5\neval_interval: 2_000\n\
+             sampler: {kind: periodic, t: 20, offset: random}\n",
+            "t",
+        )
+        .unwrap();
+        assert_eq!(c.max_env_steps, 500_000);
+        assert_eq!(c.eval_interval, 2000);
+        assert_eq!(c.sampler, SamplerConfig::Periodic { t: 20, offset: OffsetConfig::Random });
+        assert_eq!(c.demos_path(), PathBuf::from("data/demos/Walker2d-v2.npz"));
+    }
+
+    #[test]
+    fn unknown_key_names_key_line_and_column() {
+        let e = Config::from_yaml("env: Hopper\nseed: 1\nmax_env_stepz: 10\n", "cfg.yaml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("max_env_stepz"), "{e}");
+        assert!(e.contains("line 3"), "{e}");
+        assert!(e.contains("column"), "{e}");
+        assert!(e.contains("cfg.yaml"), "{e}");
+    }
+
+    #[test]
+    fn malformed_yaml_has_location() {
+        let e = Config::from_yaml("env: [Hopper\nseed: 1\n", "bad.yaml").unwrap_err().to_string();
+        assert!(e.contains("line"), "{e}");
+    }
+
+    #[test]
+    fn wrong_type_names_the_key() {
+        let e = Config::from_yaml("seed: 0\nbatch_size: 2.5\n", "t").unwrap_err().to_string();
+        assert!(e.contains("batch_size") || e.contains("line 2"), "{e}");
+    }
+
+    #[test]
+    fn semantic_checks_name_the_key() {
+        for (yaml, key) in [
+            ("eval_episodes: 0", "eval_episodes"),
+            ("sampler: {kind: uniform, p: 0}", "sampler.p"),
+            ("sampler: {kind: periodic, t: 0}", "sampler.t"),
+            ("num_trajectories: 0", "num_trajectories"),
+            ("action_noise: -1", "action_noise"),
+        ] {
+            let e = Config::from_yaml(yaml, "t").unwrap_err().to_string();
+            assert!(e.contains(key), "{yaml}: {e}");
+        }
+    }
+
+    #[test]
+    fn resolved_yaml_round_trips() {
+        let c = Config::from_yaml("sampler: {kind: snippets, len: 50, p: 0.1}\nseed: 7", "t").unwrap();
+        let back = Config::from_yaml(&c.to_yaml().unwrap(), "resolved").unwrap();
+        assert_eq!(back.to_yaml().unwrap(), c.to_yaml().unwrap());
+        assert_eq!(back.seed, 7);
+    }
+
+    #[test]
+    fn base_names() {
+        assert_eq!(env_base_name("Hopper-v4"), "Hopper");
+        assert_eq!(env_base_name("Ant"), "Ant");
+        assert_eq!(env_base_name("my-vision-env"), "my-vision-env");
+    }
+}

@@ -1,0 +1,76 @@
+//! One error type for everything the trainer does; each variant names what failed.
+
+use std::path::PathBuf;
+
+/// Process exit codes (documented in docs/trainer.md; scripts depend on them).
+pub mod exit_code {
+    /// The run finished (or was already complete).
+    pub const OK: i32 = 0;
+    /// Any error: bad config, missing or malformed files, I/O.
+    pub const ERROR: i32 = 1;
+    /// Command-line usage error (clap's own code).
+    pub const USAGE: i32 = 2;
+    /// The learner or the environment produced NaN/inf; the last good checkpoint is kept.
+    pub const DIVERGED: i32 = 3;
+    /// Stopped by SIGINT/SIGTERM (or the `--stop-after-env-steps` hook) after writing a
+    /// checkpoint; rerunning the same command resumes.
+    pub const INTERRUPTED: i32 = 130;
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("config {path}: {message}")]
+    Config { path: String, message: String },
+    #[error("config key `{key}`: {message}")]
+    Invalid { key: &'static str, message: String },
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("demonstrations: {0}")]
+    Demos(#[from] demos::DemoError),
+    #[error("demonstrations {path}: {message}")]
+    DemoFile { path: PathBuf, message: String },
+    #[error("environment `{env}`: {source}")]
+    Env {
+        env: String,
+        #[source]
+        source: envs::EnvError,
+    },
+    #[error("unknown environment `{name}`; registered: {known}")]
+    UnknownEnv { name: String, known: String },
+    #[error("checkpoint {path}: {message}")]
+    Checkpoint { path: PathBuf, message: String },
+    #[error("policy file {path}: {message}")]
+    Policy { path: PathBuf, message: String },
+    #[error("run directory {path}: {message}")]
+    RunDir { path: PathBuf, message: String },
+    #[error(
+        "diverged at env step {env_step}, update {update}: {message} \
+         (last good checkpoint: {last_checkpoint})"
+    )]
+    Diverged {
+        env_step: u64,
+        update: u64,
+        message: String,
+        last_checkpoint: String,
+    },
+}
+
+impl TrainError {
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        TrainError::Io { path: path.into(), source }
+    }
+
+    /// The process exit code this error maps to.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            TrainError::Diverged { .. } => exit_code::DIVERGED,
+            _ => exit_code::ERROR,
+        }
+    }
+}
+
+pub type Result<T, E = TrainError> = std::result::Result<T, E>;

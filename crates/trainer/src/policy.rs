@@ -1,0 +1,156 @@
+//! Deterministic evaluation and the exported policy file (`policy.json`): the actor, the
+//! observation normalizer and the env it was trained on — all a rollout needs.
+
+use crate::error::{Result, TrainError};
+use crate::expert::encode_obs;
+use crate::metrics::EvalSummary;
+use demos::Normalizer;
+use envs::Env;
+use serde::{Deserialize, Serialize};
+use sparsedice_core::Actor;
+use std::path::Path;
+
+pub const POLICY_FORMAT: u32 = 1;
+
+#[derive(Clone, Serialize, Deserialize)]
+pub struct PolicyFile {
+    pub format: u32,
+    /// The config's env name and the env's own id.
+    pub env: String,
+    pub env_id: String,
+    /// Raw observation dim (the actor sees obs_dim + 1: the absorbing indicator).
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub algo: String,
+    pub env_step: u64,
+    pub update: u64,
+    pub eval_return_mean: Option<f64>,
+    pub normalizer_shift: Vec<f32>,
+    pub normalizer_scale: Vec<f32>,
+    pub actor: Actor,
+}
+
+impl PolicyFile {
+    pub fn normalizer(&self) -> Normalizer {
+        Normalizer { shift: self.normalizer_shift.clone(), scale: self.normalizer_scale.clone() }
+    }
+
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let text = serde_json::to_string(self)
+            .map_err(|e| TrainError::Policy { path: path.to_path_buf(), message: e.to_string() })?;
+        crate::atomic::write(path, text.as_bytes())
+    }
+
+    pub fn load(path: &Path) -> Result<PolicyFile> {
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+        let p: PolicyFile = serde_json::from_str(&text)
+            .map_err(|e| TrainError::Policy { path: path.to_path_buf(), message: e.to_string() })?;
+        if p.format != POLICY_FORMAT {
+            return Err(TrainError::Policy {
+                path: path.to_path_buf(),
+                message: format!("format {} (this trainer reads {POLICY_FORMAT})", p.format),
+            });
+        }
+        if p.normalizer_shift.len() != p.obs_dim || p.normalizer_scale.len() != p.obs_dim {
+            return Err(TrainError::Policy {
+                path: path.to_path_buf(),
+                message: format!("normalizer has {} entries, obs_dim is {}", p.normalizer_shift.len(), p.obs_dim),
+            });
+        }
+        Ok(p)
+    }
+}
+
+/// Result of rolling a policy out.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rollouts {
+    pub returns: Vec<f64>,
+    pub lengths: Vec<usize>,
+    pub warnings: u64,
+}
+
+impl Rollouts {
+    pub fn summary(&self) -> EvalSummary {
+        EvalSummary::from_episodes(&self.returns, &self.lengths)
+    }
+}
+
+/// Why a rollout stopped early.
+#[derive(Debug)]
+pub enum RolloutError {
+    /// The actor produced a non-finite action (a diverged learner).
+    NonFinite { episode: usize, step: usize },
+    Env { episode: usize, step: usize, source: envs::EnvError },
+}
+
+impl std::fmt::Display for RolloutError {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        match self {
+            RolloutError::NonFinite { episode, step } => {
+                write!(f, "non-finite action in evaluation episode {episode}, step {step}")
+            }
+            RolloutError::Env { episode, step, source } => {
+                write!(f, "env error in evaluation episode {episode}, step {step}: {source}")
+            }
+        }
+    }
+}
+
+/// `episodes` episodes with the deterministic mode action tanh(μ) and the env's true
+/// reward. The env is reseeded with `seed` before the first episode, so every evaluation of a
+/// run starts from the same initial states (comparable across training steps).
+pub fn evaluate(
+    actor: &Actor,
+    env: &mut dyn Env,
+    norm: &Normalizer,
+    episodes: usize,
+    seed: u64,
+) -> std::result::Result<Rollouts, RolloutError> {
+    let (od, ad) = (env.obs_dim(), env.act_dim());
+    let (center, half) = action_affine(env);
+    let mut obs = vec![0.0f32; od + 1];
+    let mut act = vec![0.0f32; ad];
+    let mut env_act = vec![0.0f64; ad];
+    let mut out = Rollouts { returns: Vec::with_capacity(episodes), lengths: Vec::with_capacity(episodes), warnings: 0 };
+    for episode in 0..episodes {
+        let raw = env.reset(if episode == 0 { Some(seed) } else { None });
+        encode_obs(&raw, norm, &mut obs);
+        let (mut ret, mut len) = (0.0, 0usize);
+        loop {
+            actor.mode(&obs, &mut act);
+            if act.iter().any(|x| !x.is_finite()) {
+                return Err(RolloutError::NonFinite { episode, step: len });
+            }
+            to_env_action(&act, &center, &half, &mut env_act);
+            let step = env
+                .step(&env_act)
+                .map_err(|source| RolloutError::Env { episode, step: len, source })?;
+            ret += step.reward;
+            len += 1;
+            out.warnings += step.warnings as u64;
+            if step.terminated || step.truncated || len >= env.max_episode_steps() {
+                break;
+            }
+            encode_obs(&step.obs, norm, &mut obs);
+        }
+        out.returns.push(ret);
+        out.lengths.push(len);
+    }
+    Ok(out)
+}
+
+/// The affine map from the learner's [-1, 1] actions to the env's box: a = center + half·u.
+/// Written as center + half·u (not low + (u+1)·(high-low)/2) so that a [-1, 1] box is an
+/// exact identity.
+pub fn action_affine(env: &dyn Env) -> (Vec<f64>, Vec<f64>) {
+    let (lo, hi) = (env.action_low(), env.action_high());
+    let center = lo.iter().zip(hi).map(|(l, h)| (h + l) / 2.0).collect();
+    let half = lo.iter().zip(hi).map(|(l, h)| (h - l) / 2.0).collect();
+    (center, half)
+}
+
+pub fn to_env_action(u: &[f32], center: &[f64], half: &[f64], out: &mut [f64]) {
+    for i in 0..u.len() {
+        out[i] = center[i] + half[i] * u[i] as f64;
+    }
+}

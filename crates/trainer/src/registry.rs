@@ -1,0 +1,65 @@
+//! Where environments come from: the four built-in MuJoCo tasks plus any `Env` a library
+//! user registers under a name.
+
+use crate::config::{EnvConfig, env_base_name};
+use crate::error::{Result, TrainError};
+use envs::{Env, EnvError, EnvOptions};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+/// Builds a fresh environment instance.
+pub type EnvFactory = Arc<dyn Fn(&EnvOptions) -> std::result::Result<Box<dyn Env>, EnvError> + Send + Sync>;
+
+#[derive(Clone)]
+pub struct EnvRegistry {
+    factories: BTreeMap<String, EnvFactory>,
+}
+
+impl Default for EnvRegistry {
+    fn default() -> Self {
+        EnvRegistry::builtin()
+    }
+}
+
+impl EnvRegistry {
+    /// No environments at all.
+    pub fn empty() -> Self {
+        EnvRegistry { factories: BTreeMap::new() }
+    }
+
+    /// Hopper, HalfCheetah, Walker2d, Ant (from the `envs` crate).
+    pub fn builtin() -> Self {
+        let mut r = EnvRegistry::empty();
+        for name in envs::ENV_NAMES {
+            let n = name.to_string();
+            r.register(name, move |opts| envs::make(&n, opts));
+        }
+        r
+    }
+
+    /// Register (or replace) `name`. `Name-vN` lookups fall back to `Name`.
+    pub fn register<F>(&mut self, name: &str, factory: F)
+    where
+        F: Fn(&EnvOptions) -> std::result::Result<Box<dyn Env>, EnvError> + Send + Sync + 'static,
+    {
+        self.factories.insert(name.to_string(), Arc::new(factory));
+    }
+
+    pub fn names(&self) -> Vec<String> {
+        self.factories.keys().cloned().collect()
+    }
+
+    /// Build `name` (exact name first, then without a `-vN` suffix).
+    pub fn make(&self, name: &str, cfg: &EnvConfig) -> Result<Box<dyn Env>> {
+        let factory = self
+            .factories
+            .get(name)
+            .or_else(|| self.factories.get(env_base_name(name)))
+            .ok_or_else(|| TrainError::UnknownEnv { name: name.to_string(), known: self.names().join(", ") })?;
+        let opts = EnvOptions {
+            ant_contact_forces: cfg.ant_contact_forces,
+            terminate_when_unhealthy: cfg.terminate_when_unhealthy,
+        };
+        factory(&opts).map_err(|source| TrainError::Env { env: name.to_string(), source })
+    }
+}

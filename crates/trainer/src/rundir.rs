@@ -1,0 +1,109 @@
+//! The run directory: everything one run writes.
+//!
+//! ```text
+//! <run_dir>/config.yaml      resolved config (every key, defaults filled in)
+//!           meta.json        versions, git revision, seed, demo file + sha256, dims, sessions
+//!           metrics.csv      one row per evaluation (see metrics::COLUMNS)
+//!           checkpoint.bin   latest checkpoint (atomic replace)
+//!           policy.json      exported policy (actor + normalizer + env), latest
+//!           policy_best.json policy with the best evaluation return so far
+//!           status.json      running | interrupted | diverged | complete, with counters
+//! ```
+
+use crate::atomic;
+use crate::config::Config;
+use crate::error::{Result, TrainError};
+use serde::Serialize;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+
+/// Keys that may differ when resuming (they do not change what the run computes).
+pub const RESUME_FREE_KEYS: [&str; 5] = ["run_dir", "out_dir", "demos", "demos_dir", "checkpoint_interval"];
+
+pub struct RunDir {
+    pub path: PathBuf,
+}
+
+impl RunDir {
+    pub fn create(path: &Path) -> Result<RunDir> {
+        std::fs::create_dir_all(path).map_err(|e| TrainError::io(path, e))?;
+        Ok(RunDir { path: path.to_path_buf() })
+    }
+
+    pub fn file(&self, name: &str) -> PathBuf {
+        self.path.join(name)
+    }
+
+    pub fn checkpoint(&self) -> PathBuf {
+        self.file("checkpoint.bin")
+    }
+
+    pub fn metrics(&self) -> PathBuf {
+        self.file("metrics.csv")
+    }
+
+    pub fn write_json<T: Serialize>(&self, name: &str, value: &T) -> Result<()> {
+        let path = self.file(name);
+        let mut text = serde_json::to_string_pretty(value)
+            .map_err(|e| TrainError::RunDir { path: path.clone(), message: e.to_string() })?;
+        text.push('\n');
+        atomic::write(&path, text.as_bytes())
+    }
+
+    pub fn read_json(&self, name: &str) -> Result<Option<Value>> {
+        let path = self.file(name);
+        match std::fs::read_to_string(&path) {
+            Ok(t) => serde_json::from_str(&t)
+                .map(Some)
+                .map_err(|e| TrainError::RunDir { path, message: format!("{name}: {e}") }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(TrainError::io(path, e)),
+        }
+    }
+
+    /// `state` is one of running | interrupted | diverged | complete.
+    pub fn write_status(&self, state: &str, env_step: u64, update: u64, extra: Value) -> Result<()> {
+        let mut v = json!({ "state": state, "env_step": env_step, "update": update });
+        if let (Some(m), Value::Object(e)) = (v.as_object_mut(), extra) {
+            m.extend(e);
+        }
+        self.write_json("status.json", &v)
+    }
+
+    pub fn is_complete(&self) -> Result<bool> {
+        Ok(self.read_json("status.json")?.is_some_and(|s| s["state"] == "complete"))
+    }
+}
+
+/// The first key (dotted path) whose value differs between a run's saved config and the
+/// current one, ignoring `RESUME_FREE_KEYS`.
+pub fn config_difference(saved_yaml: &str, current: &Config) -> Result<Option<String>> {
+    let saved: Config = Config::from_yaml(saved_yaml, "<checkpoint config>")?;
+    let to_value = |c: &Config| {
+        serde_json::to_value(c).map_err(|e| TrainError::Config { path: "<resolved>".into(), message: e.to_string() })
+    };
+    let (a, b) = (to_value(&saved)?, to_value(current)?);
+    let (Value::Object(a), Value::Object(b)) = (a, b) else {
+        return Ok(None);
+    };
+    for (k, va) in &a {
+        if RESUME_FREE_KEYS.contains(&k.as_str()) {
+            continue;
+        }
+        let vb = b.get(k).unwrap_or(&Value::Null);
+        if va != vb {
+            return Ok(Some(format!("`{k}`: run has {va}, config has {vb}")));
+        }
+    }
+    Ok(None)
+}
+
+/// Git revision of the source tree the binary was built from.
+pub const GIT_REVISION: &str = env!("SPARSEDICE_GIT_REVISION");
+
+pub fn unix_time() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs_f64())
+        .unwrap_or(0.0)
+}

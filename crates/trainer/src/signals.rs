@@ -1,0 +1,46 @@
+//! SIGINT/SIGTERM: the handler only sets a flag; the training loop polls it once per env
+//! step, writes a checkpoint and exits with `exit_code::INTERRUPTED`.
+
+use std::sync::atomic::{AtomicI32, Ordering};
+
+/// The last signal received (0 = none).
+static RECEIVED: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn on_signal(sig: libc::c_int) {
+    // Only async-signal-safe work here: one atomic store.
+    RECEIVED.store(sig, Ordering::SeqCst);
+}
+
+/// Install the handlers (idempotent). A second Ctrl-C while shutting down is ignored: the
+/// checkpoint is being written.
+pub fn install() {
+    let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+    // SAFETY: `on_signal` is async-signal-safe (a single atomic store) and has the C ABI
+    // signature `signal` expects.
+    unsafe {
+        libc::signal(libc::SIGINT, handler);
+        libc::signal(libc::SIGTERM, handler);
+    }
+}
+
+/// The signal that asked us to stop, if any.
+pub fn pending() -> Option<i32> {
+    match RECEIVED.load(Ordering::SeqCst) {
+        0 => None,
+        s => Some(s),
+    }
+}
+
+/// Forget a received signal (tests that run several trainings in one process).
+pub fn clear() {
+    RECEIVED.store(0, Ordering::SeqCst);
+}
+
+/// Human name of a signal number.
+pub fn name(sig: i32) -> &'static str {
+    match sig {
+        libc::SIGINT => "SIGINT",
+        libc::SIGTERM => "SIGTERM",
+        _ => "signal",
+    }
+}

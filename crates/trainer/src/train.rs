@@ -1,0 +1,589 @@
+//! The training loop (spec: valuedice.md "Training loop"):
+//!
+//! ```text
+//! eval at step 0
+//! repeat until max_env_steps:
+//!     a = uniform[-1,1]                       while t < random_steps
+//!       = clip(tanh(μ(s)) + N(0, σ²), -1, 1)  afterwards (σ = action_noise)
+//!     s' = env.step(a); termination -> s' = absorbing, plus `absorbing_per_episode`
+//!          absorbing->absorbing transitions (bounded by the steps left in the episode)
+//!     replay <- (s, a, s')
+//!     t >= start_training: `updates_per_step` learner updates on (expert batch, replay batch)
+//!     every eval_interval steps: evaluate on the second core, one metrics row
+//!     every checkpoint_interval steps, on SIGINT/SIGTERM: checkpoint
+//! ```
+//! `bc` runs the same schedule without touching the env or the replay buffer.
+
+use crate::checkpoint::{Checkpoint, LoopState};
+use crate::config::{Config, algo_name};
+use crate::error::{Result, TrainError};
+use crate::expert::{self, BatchBuffers, ExpertData, encode_obs};
+use crate::metrics::{MetricsWriter, Row};
+use crate::policy::{self, PolicyFile, Rollouts};
+use crate::registry::EnvRegistry;
+use crate::replay::{ReplayBuffer, absorbing_state};
+use crate::rundir::{self, RunDir};
+use crate::signals;
+use envs::Env;
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use rand_pcg::Pcg64;
+use serde_json::json;
+use sparsedice_core::{Actor, Algo, Learner};
+use std::path::{Path, PathBuf};
+use std::thread::ScopedJoinHandle;
+use std::time::Instant;
+
+/// How a `train` call is driven (not part of the config: none of it changes the results).
+#[derive(Clone, Debug, Default)]
+pub struct TrainOptions {
+    /// The config file (its stem names the default run directory).
+    pub config_path: Option<PathBuf>,
+    /// Overrides the config's run directory.
+    pub run_dir: Option<PathBuf>,
+    /// Show the progress bar (stderr).
+    pub progress: bool,
+    /// Install SIGINT/SIGTERM handlers.
+    pub handle_signals: bool,
+    /// Test hook: behave as if interrupted once this many env steps are done.
+    pub stop_after_env_steps: Option<u64>,
+    /// Test hook: poison the expert batch of this update with NaN (exercises divergence).
+    pub inject_nan_at_update: Option<u64>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    Completed { run_dir: PathBuf, final_return: f64, best_return: f64 },
+    AlreadyComplete { run_dir: PathBuf },
+    Interrupted { run_dir: PathBuf, env_step: u64, signal: Option<i32> },
+}
+
+/// Loop-RNG stream, kept apart from the learner's and the samplers' (which use `seed`).
+const LOOP_STREAM: u64 = 0x5EED_1007;
+
+/// A metrics row waiting for its evaluation (running on the second core).
+struct PendingEval<'s> {
+    row: Row,
+    actor: Actor,
+    handle: ScopedJoinHandle<'s, (Box<dyn Env>, std::result::Result<Rollouts, policy::RolloutError>)>,
+}
+
+/// Everything the loop mutates.
+struct Run {
+    cfg: Config,
+    dir: RunDir,
+    expert: ExpertData,
+    learner: Learner,
+    replay: ReplayBuffer,
+    rng: Pcg64,
+    env: Box<dyn Env>,
+    state: LoopState,
+    metrics: MetricsWriter,
+    last_checkpoint: String,
+    session_start: Instant,
+    session_wall_base: f64,
+}
+
+impl Run {
+    fn wall_s(&self) -> f64 {
+        self.session_wall_base + self.session_start.elapsed().as_secs_f64()
+    }
+
+    fn checkpoint(&mut self, env_step: u64) -> Result<()> {
+        let metrics_len = self.metrics.sync()?;
+        self.state.wall_s = self.wall_s();
+        let ck = Checkpoint {
+            config_yaml: self.cfg.to_yaml()?,
+            demos_sha256: self.expert.sha256.clone(),
+            normalizer_shift: self.expert.normalizer.shift.clone(),
+            normalizer_scale: self.expert.normalizer.scale.clone(),
+            learner: self.learner.clone(),
+            replay: self.replay.clone(),
+            rng: self.rng.clone(),
+            env: (self.cfg.algo != Algo::Bc).then(|| self.env.snapshot()),
+            state: self.state.clone(),
+            metrics_len,
+        };
+        ck.save(&self.dir.checkpoint())?;
+        self.last_checkpoint = format!("{} at env step {env_step}", self.dir.checkpoint().display());
+        Ok(())
+    }
+
+    fn policy_file(&self, actor: &Actor, eval_return: Option<f64>) -> PolicyFile {
+        PolicyFile {
+            format: policy::POLICY_FORMAT,
+            env: self.cfg.env.clone(),
+            env_id: self.env.id().to_string(),
+            obs_dim: self.env.obs_dim(),
+            act_dim: self.env.act_dim(),
+            algo: algo_name(self.cfg.algo).into(),
+            env_step: self.state.env_step,
+            update: self.learner.updates(),
+            eval_return_mean: eval_return,
+            normalizer_shift: self.expert.normalizer.shift.clone(),
+            normalizer_scale: self.expert.normalizer.scale.clone(),
+            actor: actor.clone(),
+        }
+    }
+
+    fn diverged(&self, message: String) -> TrainError {
+        let err = TrainError::Diverged {
+            env_step: self.state.env_step,
+            update: self.learner.updates(),
+            message: message.clone(),
+            last_checkpoint: if self.last_checkpoint.is_empty() {
+                "none".into()
+            } else {
+                self.last_checkpoint.clone()
+            },
+        };
+        let _ = self.dir.write_status(
+            "diverged",
+            self.state.env_step,
+            self.learner.updates(),
+            json!({ "message": message, "last_checkpoint": self.last_checkpoint }),
+        );
+        err
+    }
+
+    /// Close the metrics interval at the current step: a row without its evaluation yet.
+    fn take_row(&mut self) -> Row {
+        let wall = self.wall_s();
+        let s = &mut self.state;
+        let n = s.interval_updates;
+        let mean = |sum: f64| (n > 0).then(|| sum / n as f64);
+        let dt = wall - s.interval_start_wall_s;
+        let row = Row {
+            env_step: s.env_step,
+            update: self.learner.updates(),
+            episodes: s.episodes,
+            train_return_mean: (s.train_episodes_in_interval > 0)
+                .then(|| s.train_return_sum / s.train_episodes_in_interval as f64),
+            eval: Default::default(),
+            nu_loss: mean(s.nu_loss_sum),
+            pi_loss: mean(s.pi_loss_sum),
+            env_warnings: s.env_warnings,
+            updates_per_s: if dt > 0.0 { n as f64 / dt } else { 0.0 },
+            wall_s: wall,
+        };
+        s.nu_loss_sum = 0.0;
+        s.pi_loss_sum = 0.0;
+        s.interval_updates = 0;
+        s.train_return_sum = 0.0;
+        s.train_episodes_in_interval = 0;
+        s.env_warnings = 0;
+        s.interval_start_wall_s = wall;
+        row
+    }
+
+    /// Wait for the pending evaluation, write its row and the policy files.
+    fn finish_eval(&mut self, p: PendingEval<'_>, eval_env: &mut Option<Box<dyn Env>>, pb: &ProgressBar) -> Result<f64> {
+        let (env, result) = p.handle.join().map_err(|_| self.diverged("evaluation thread panicked".into()))?;
+        *eval_env = Some(env);
+        let rollouts = result.map_err(|e| self.diverged(e.to_string()))?;
+        let mut row = p.row;
+        row.eval = rollouts.summary();
+        row.env_warnings += rollouts.warnings;
+        if !row.eval.return_mean.is_finite() {
+            return Err(self.diverged(format!("evaluation return is {}", row.eval.return_mean)));
+        }
+        self.metrics.write(&row)?;
+        let ret = row.eval.return_mean;
+        let mut pf = self.policy_file(&p.actor, Some(ret));
+        pf.env_step = row.env_step;
+        pf.update = row.update;
+        if self.state.best_eval_return.is_none_or(|b| ret > b) {
+            self.state.best_eval_return = Some(ret);
+            pf.save(&self.dir.file("policy_best.json"))?;
+        }
+        pf.save(&self.dir.file("policy.json"))?;
+        let msg = format!(
+            "step {} | eval {:.1} ± {:.1} (len {:.0}) | best {:.1} | {:.0} upd/s",
+            row.env_step,
+            ret,
+            row.eval.return_std,
+            row.eval.length_mean,
+            self.state.best_eval_return.unwrap_or(ret),
+            row.updates_per_s
+        );
+        if pb.is_hidden() {
+            eprintln!("{msg}");
+        } else {
+            pb.set_message(format!("eval {ret:.1} | {:.0} upd/s", row.updates_per_s));
+            pb.println(msg);
+        }
+        Ok(ret)
+    }
+}
+
+/// Train (or resume) the run `cfg` describes. The library entry point; the CLI calls this.
+pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Result<Outcome> {
+    cfg.validate()?;
+    let dir_path = opts.run_dir.clone().unwrap_or_else(|| cfg.run_dir_for(opts.config_path.as_deref()));
+    let dir = RunDir::create(&dir_path)?;
+    if dir.is_complete()? && dir.checkpoint().is_file() {
+        return Ok(Outcome::AlreadyComplete { run_dir: dir_path });
+    }
+    let mut env = registry.make(&cfg.env, &cfg.env_options)?;
+    let eval_env = registry.make(&cfg.env, &cfg.env_options)?;
+    let (obs_dim, act_dim) = (env.obs_dim(), env.act_dim());
+    let expert = expert::load(cfg, obs_dim, act_dim)?;
+    let s_dim = obs_dim + 1;
+
+    let resume = if dir.checkpoint().is_file() { Some(Checkpoint::load(&dir.checkpoint())?) } else { None };
+    let run_parts = match resume {
+        Some(ck) => {
+            if let Some(diff) = rundir::config_difference(&ck.config_yaml, cfg)? {
+                return Err(TrainError::RunDir {
+                    path: dir_path,
+                    message: format!(
+                        "holds a run with a different config ({diff}); choose another run_dir or delete it"
+                    ),
+                });
+            }
+            if ck.demos_sha256 != expert.sha256 {
+                return Err(TrainError::RunDir {
+                    path: dir_path,
+                    message: format!(
+                        "was trained on demos with sha256 {}, but {} has {}",
+                        ck.demos_sha256,
+                        expert.path.display(),
+                        expert.sha256
+                    ),
+                });
+            }
+            if let Some(snap) = &ck.env {
+                env.restore(snap).map_err(|source| TrainError::Env { env: cfg.env.clone(), source })?;
+            }
+            let metrics = MetricsWriter::open(&dir.metrics(), Some(ck.metrics_len))?;
+            let label = format!("{} at env step {}", dir.checkpoint().display(), ck.state.env_step);
+            note_session(&dir, ck.state.env_step)?;
+            (ck.learner, ck.replay, ck.rng, ck.state, metrics, label)
+        }
+        None => {
+            std::fs::write(dir.file("config.yaml"), cfg.to_yaml()?)
+                .map_err(|e| TrainError::io(dir.file("config.yaml"), e))?;
+            write_meta(&dir, cfg, env.as_ref(), &expert)?;
+            let learner = Learner::new(cfg.algo, s_dim, act_dim, &cfg.learner, cfg.seed);
+            let capacity = cfg.replay_capacity.map(|c| c as usize);
+            let reserve = if cfg.algo == Algo::Bc { 0 } else { cfg.max_env_steps as usize };
+            let replay = ReplayBuffer::new(s_dim, act_dim, capacity, reserve);
+            let mut obs = vec![0.0; s_dim];
+            if cfg.algo != Algo::Bc {
+                encode_obs(&env.reset(Some(cfg.seed)), &expert.normalizer, &mut obs);
+            }
+            let state = LoopState {
+                env_step: 0,
+                episodes: 0,
+                episode_step: 0,
+                episode_return: 0.0,
+                obs,
+                nu_loss_sum: 0.0,
+                pi_loss_sum: 0.0,
+                interval_updates: 0,
+                train_return_sum: 0.0,
+                train_episodes_in_interval: 0,
+                env_warnings: 0,
+                wall_s: 0.0,
+                interval_start_wall_s: 0.0,
+                best_eval_return: None,
+            };
+            let metrics = MetricsWriter::open(&dir.metrics(), None)?;
+            let rng = Pcg64::seed_from_u64(cfg.seed ^ LOOP_STREAM);
+            (learner, replay, rng, state, metrics, String::new())
+        }
+    };
+    let (learner, replay, rng, state, metrics, last_checkpoint) = run_parts;
+    let fresh = last_checkpoint.is_empty();
+    let session_wall_base = state.wall_s;
+    let mut run = Run {
+        cfg: cfg.clone(),
+        dir,
+        expert,
+        learner,
+        replay,
+        rng,
+        env,
+        state,
+        metrics,
+        last_checkpoint,
+        session_start: Instant::now(),
+        session_wall_base,
+    };
+    if opts.handle_signals {
+        signals::install();
+    }
+    run.dir.write_status("running", run.state.env_step, run.learner.updates(), json!({}))?;
+    let pb = progress_bar(opts.progress, cfg.max_env_steps, run.state.env_step);
+    let outcome = std::thread::scope(|scope| run_loop(&mut run, eval_env, fresh, opts, &pb, scope));
+    pb.finish_and_clear();
+    outcome
+}
+
+fn run_loop<'s>(
+    run: &mut Run,
+    eval_env: Box<dyn Env>,
+    fresh: bool,
+    opts: &TrainOptions,
+    pb: &ProgressBar,
+    scope: &'s std::thread::Scope<'s, '_>,
+) -> Result<Outcome> {
+    let cfg = run.cfg.clone();
+    let (s_dim, act_dim) = (run.expert.obs_dim, run.expert.act_dim);
+    let bc = cfg.algo == Algo::Bc;
+    let (center, half) = policy::action_affine(run.env.as_ref());
+    let max_ep = run.env.max_episode_steps() as u64;
+    let absorbing = absorbing_state(s_dim);
+    let mut buffers = BatchBuffers::new(cfg.batch_size, s_dim, act_dim);
+    let mut act = vec![0.0f32; act_dim];
+    let mut env_act = vec![0.0f64; act_dim];
+    let mut next_obs = vec![0.0f32; s_dim];
+    let mut eval_env = Some(eval_env);
+    let mut pending: Option<PendingEval<'s>> = None;
+    let eval_seed = cfg.seed + 1;
+
+    // Spawn the evaluation of the current actor; its row is written when it is joined.
+    let spawn_eval = |run: &mut Run, eval_env: &mut Option<Box<dyn Env>>| -> Option<PendingEval<'s>> {
+        let row = run.take_row();
+        let actor = run.learner.actor().clone();
+        let mut env = eval_env.take()?;
+        let (a, norm, episodes) = (actor.clone(), run.expert.normalizer.clone(), cfg.eval_episodes);
+        let handle = scope.spawn(move || {
+            let r = policy::evaluate(&a, env.as_mut(), &norm, episodes, eval_seed);
+            (env, r)
+        });
+        Some(PendingEval { row, actor, handle })
+    };
+
+    if fresh {
+        pending = spawn_eval(run, &mut eval_env);
+    }
+    let mut last_return = f64::NAN;
+    while run.state.env_step < cfg.max_env_steps {
+        let stop_hook = opts.stop_after_env_steps.is_some_and(|k| run.state.env_step >= k);
+        let signal = if opts.handle_signals { signals::pending() } else { None };
+        if signal.is_some() || stop_hook {
+            if let Some(p) = pending.take() {
+                last_return = run.finish_eval(p, &mut eval_env, pb)?;
+            }
+            let t = run.state.env_step;
+            run.checkpoint(t)?;
+            let why = signal.map_or("stop_after_env_steps", signals::name);
+            run.dir.write_status("interrupted", t, run.learner.updates(), json!({ "by": why }))?;
+            return Ok(Outcome::Interrupted { run_dir: run.dir.path.clone(), env_step: t, signal });
+        }
+
+        if !bc {
+            env_step(run, &cfg, &center, &half, max_ep, &absorbing, &mut act, &mut env_act, &mut next_obs)?;
+        } else {
+            run.state.env_step += 1;
+        }
+        let t = run.state.env_step;
+        if bc || t >= cfg.start_training {
+            for _ in 0..cfg.updates_per_step {
+                update(run, bc, &mut buffers, opts)?;
+            }
+        }
+        pb.set_position(t);
+
+        let eval_due = t % cfg.eval_interval == 0 || t == cfg.max_env_steps;
+        let checkpoint_due = cfg.checkpoint_interval > 0 && t % cfg.checkpoint_interval == 0 || t == cfg.max_env_steps;
+        if eval_due {
+            if let Some(p) = pending.take() {
+                last_return = run.finish_eval(p, &mut eval_env, pb)?;
+            }
+            pending = spawn_eval(run, &mut eval_env);
+        }
+        if checkpoint_due {
+            if let Some(p) = pending.take() {
+                last_return = run.finish_eval(p, &mut eval_env, pb)?;
+            }
+            run.checkpoint(t)?;
+        }
+    }
+    if let Some(p) = pending.take() {
+        last_return = run.finish_eval(p, &mut eval_env, pb)?;
+    }
+    let best = run.state.best_eval_return.unwrap_or(last_return);
+    run.dir.write_status(
+        "complete",
+        run.state.env_step,
+        run.learner.updates(),
+        json!({ "final_eval_return": last_return, "best_eval_return": best, "wall_s": run.wall_s() }),
+    )?;
+    Ok(Outcome::Completed { run_dir: run.dir.path.clone(), final_return: last_return, best_return: best })
+}
+
+/// One environment step: act, step, store the transition (and absorbing ones), handle the
+/// episode's end.
+#[allow(clippy::too_many_arguments)]
+fn env_step(
+    run: &mut Run,
+    cfg: &Config,
+    center: &[f64],
+    half: &[f64],
+    max_ep: u64,
+    absorbing: &[f32],
+    act: &mut [f32],
+    env_act: &mut [f64],
+    next_obs: &mut [f32],
+) -> Result<()> {
+    if run.state.env_step < cfg.random_steps {
+        for a in act.iter_mut() {
+            *a = run.rng.random_range(-1.0f32..=1.0);
+        }
+    } else {
+        run.learner.actor().mode(&run.state.obs, act);
+        for a in act.iter_mut() {
+            let noise: f64 = run.rng.sample(StandardNormal);
+            *a = (*a + (cfg.action_noise * noise) as f32).clamp(-1.0, 1.0);
+        }
+        if act.iter().any(|a| !a.is_finite()) {
+            return Err(run.diverged("the actor produced a non-finite action".into()));
+        }
+    }
+    policy::to_env_action(act, center, half, env_act);
+    let step = run.env.step(env_act).map_err(|source| TrainError::Env { env: cfg.env.clone(), source })?;
+    if step.obs.len() + 1 != next_obs.len() {
+        return Err(TrainError::Invalid {
+            key: "env",
+            message: format!("env returned a {}-dim observation, expected {}", step.obs.len(), next_obs.len() - 1),
+        });
+    }
+    let s = &mut run.state;
+    s.env_warnings += step.warnings as u64;
+    s.episode_return += step.reward;
+    s.episode_step += 1;
+    s.env_step += 1;
+    if step.terminated {
+        next_obs.copy_from_slice(absorbing);
+    } else {
+        encode_obs(&step.obs, &run.expert.normalizer, next_obs);
+    }
+    run.replay.push(&s.obs, act, next_obs);
+    if step.terminated {
+        // Reference: absorbing transitions only while the episode could still have run.
+        let n = (cfg.absorbing_per_episode as u64).min(max_ep.saturating_sub(s.episode_step)) as usize;
+        run.replay.push_absorbing(n, &mut run.rng, act);
+    }
+    if step.terminated || step.truncated || s.episode_step >= max_ep {
+        s.episodes += 1;
+        s.train_return_sum += s.episode_return;
+        s.train_episodes_in_interval += 1;
+        s.episode_return = 0.0;
+        s.episode_step = 0;
+        let raw = run.env.reset(None);
+        encode_obs(&raw, &run.expert.normalizer, &mut s.obs);
+    } else {
+        s.obs.copy_from_slice(next_obs);
+    }
+    Ok(())
+}
+
+fn update(run: &mut Run, bc: bool, buffers: &mut BatchBuffers, opts: &TrainOptions) -> Result<()> {
+    run.expert.sample(&mut run.rng, buffers);
+    if bc {
+        buffers.mirror_expert_into_replay();
+    } else {
+        run.replay.sample(&mut run.rng, &mut buffers.rb_s, &mut buffers.rb_a, &mut buffers.rb_s2);
+    }
+    if opts.inject_nan_at_update == Some(run.learner.updates()) {
+        buffers.expert_s.iter_mut().for_each(|x| *x = f32::NAN);
+    }
+    let stats = match run.learner.update(&buffers.batch()) {
+        Ok(s) => s,
+        Err(e) => return Err(run.diverged(e.to_string())),
+    };
+    if !(stats.nu_loss.is_finite() && stats.pi_loss.is_finite()) {
+        return Err(run.diverged(format!("losses nu {} pi {}", stats.nu_loss, stats.pi_loss)));
+    }
+    let s = &mut run.state;
+    s.nu_loss_sum += stats.nu_loss as f64;
+    s.pi_loss_sum += stats.pi_loss as f64;
+    s.interval_updates += 1;
+    Ok(())
+}
+
+fn progress_bar(show: bool, len: u64, pos: u64) -> ProgressBar {
+    if !show {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new(len);
+    if let Ok(style) = ProgressStyle::with_template(
+        "{elapsed_precise} [{bar:30}] {pos}/{len} env steps ({per_sec}, eta {eta}) {msg}",
+    ) {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_position(pos);
+    pb
+}
+
+fn write_meta(dir: &RunDir, cfg: &Config, env: &dyn Env, expert: &ExpertData) -> Result<()> {
+    let meta = json!({
+        "trainer_version": env!("CARGO_PKG_VERSION"),
+        "crates": {
+            "trainer": env!("CARGO_PKG_VERSION"),
+            "envs": env!("CARGO_PKG_VERSION"),
+            "sparsedice-core": env!("CARGO_PKG_VERSION"),
+            "demos": env!("CARGO_PKG_VERSION"),
+        },
+        "git_revision": rundir::GIT_REVISION,
+        "seed": cfg.seed,
+        "env": cfg.env,
+        "env_id": env.id(),
+        "obs_dim": env.obs_dim(),
+        "act_dim": env.act_dim(),
+        "algo": algo_name(cfg.algo),
+        "demos": expert.path.display().to_string(),
+        "demos_sha256": expert.sha256,
+        "demos_trajectories_in_file": expert.trajectories_in_file,
+        "num_trajectories": cfg.num_trajectories,
+        "expert_examples": expert.examples,
+        "expert_rows_with_absorbing": expert.len(),
+        "started_unix": rundir::unix_time(),
+        "command_line": std::env::args().collect::<Vec<_>>(),
+        "sessions": [ { "started_unix": rundir::unix_time(), "from_env_step": 0 } ],
+    });
+    dir.write_json("meta.json", &meta)
+}
+
+/// Record a resumed session in meta.json.
+fn note_session(dir: &RunDir, env_step: u64) -> Result<()> {
+    if let Some(mut meta) = dir.read_json("meta.json")? {
+        if let Some(list) = meta.get_mut("sessions").and_then(|s| s.as_array_mut()) {
+            list.push(json!({ "started_unix": rundir::unix_time(), "from_env_step": env_step }));
+        }
+        dir.write_json("meta.json", &meta)?;
+    }
+    Ok(())
+}
+
+/// Roll a saved policy out (`trainer eval`).
+pub fn eval_policy(
+    policy_path: &Path,
+    env_name: Option<&str>,
+    episodes: usize,
+    seed: u64,
+    env_cfg: &crate::config::EnvConfig,
+    registry: &EnvRegistry,
+) -> Result<Rollouts> {
+    let pf = PolicyFile::load(policy_path)?;
+    let name = env_name.unwrap_or(&pf.env);
+    let mut env = registry.make(name, env_cfg)?;
+    if env.obs_dim() != pf.obs_dim || env.act_dim() != pf.act_dim {
+        return Err(TrainError::Policy {
+            path: policy_path.to_path_buf(),
+            message: format!(
+                "trained on {} ({}-dim obs, {}-dim actions) but `{name}` has {} and {}",
+                pf.env_id,
+                pf.obs_dim,
+                pf.act_dim,
+                env.obs_dim(),
+                env.act_dim()
+            ),
+        });
+    }
+    policy::evaluate(&pf.actor, env.as_mut(), &pf.normalizer(), episodes, seed)
+        .map_err(|e| TrainError::Policy { path: policy_path.to_path_buf(), message: e.to_string() })
+}
