@@ -1,1 +1,219 @@
-//! Shared helpers for the cross-crate tests (paths to ../shared).
+//! Shared helpers for the cross-crate tests: paths to ../shared, scratch directories, the
+//! real `trainer` binary, and a tiny pure-Rust environment with its own demonstrations.
+
+use demos::{End, Trajectory};
+use envs::{Env, EnvError, EnvSnapshot, Step};
+use rand::{RngExt, SeedableRng};
+use rand_pcg::Pcg64;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// The repository root.
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// `../shared/experts/datasets` (a fetch-demos mirror); panics naming the path if missing.
+pub fn datasets_dir() -> PathBuf {
+    let d = repo_root().join("../shared/experts/datasets");
+    assert!(
+        d.join("Hopper-v2.npz").is_file(),
+        "expert datasets not found at {} (the tests read ../shared relative to the repository root)",
+        d.display()
+    );
+    d
+}
+
+/// A fresh, empty scratch directory unique to this test.
+pub fn scratch(name: &str) -> PathBuf {
+    static N: AtomicUsize = AtomicUsize::new(0);
+    let d = std::env::temp_dir().join(format!(
+        "sparsedice-test-{}-{}-{name}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::SeqCst)
+    ));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The real `trainer` binary, built (once per test process) with the profile the tests use.
+pub fn trainer_bin() -> &'static Path {
+    static BIN: OnceLock<PathBuf> = OnceLock::new();
+    BIN.get_or_init(|| {
+        let exe = std::env::current_exe().unwrap();
+        let profile_dir = exe.parent().and_then(Path::parent).unwrap().to_path_buf();
+        let release = profile_dir.file_name().is_some_and(|n| n == "release");
+        let mut cmd = Command::new(env!("CARGO"));
+        cmd.args(["build", "-q", "-p", "trainer", "--bin", "trainer"]);
+        if release {
+            cmd.arg("--release");
+        }
+        let status = cmd.current_dir(repo_root()).status().unwrap();
+        assert!(status.success(), "building the trainer binary failed");
+        let bin = profile_dir.join("trainer");
+        assert!(bin.is_file(), "trainer binary not at {}", bin.display());
+        bin
+    })
+}
+
+/// Rows of a metrics CSV without the timing columns (the only ones allowed to differ).
+pub fn deterministic_rows(path: &Path) -> Vec<Vec<String>> {
+    let (header, rows) = trainer::metrics::read(path).unwrap();
+    let keep: Vec<usize> = header
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| !trainer::metrics::TIMING_COLUMNS.contains(&h.as_str()))
+        .map(|(i, _)| i)
+        .collect();
+    rows.iter()
+        .map(|r| keep.iter().map(|&i| r[i].clone()).collect())
+        .collect()
+}
+
+/// A point in the plane that the agent steers: obs = position (2), action = velocity in
+/// [-1, 1]² (scaled by 0.25), reward 1 − |x|₁, terminated when it leaves [-2, 2]², truncated
+/// at `LIMIT` steps. Pure Rust: the extension point for library users, and fast.
+pub struct PointEnv {
+    pos: [f64; 2],
+    steps: u64,
+    rng: Pcg64,
+    low: Vec<f64>,
+    high: Vec<f64>,
+}
+
+impl PointEnv {
+    pub const LIMIT: usize = 40;
+
+    pub fn new() -> Self {
+        PointEnv {
+            pos: [0.0; 2],
+            steps: 0,
+            rng: Pcg64::seed_from_u64(0),
+            low: vec![-1.0; 2],
+            high: vec![1.0; 2],
+        }
+    }
+}
+
+impl Default for PointEnv {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Env for PointEnv {
+    fn id(&self) -> &str {
+        "Point-v0"
+    }
+    fn obs_dim(&self) -> usize {
+        2
+    }
+    fn act_dim(&self) -> usize {
+        2
+    }
+    fn action_low(&self) -> &[f64] {
+        &self.low
+    }
+    fn action_high(&self) -> &[f64] {
+        &self.high
+    }
+    fn max_episode_steps(&self) -> usize {
+        Self::LIMIT
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Vec<f64> {
+        if let Some(s) = seed {
+            self.rng = Pcg64::seed_from_u64(s);
+        }
+        self.pos = [
+            self.rng.random_range(-1.5..1.5),
+            self.rng.random_range(-1.5..1.5),
+        ];
+        self.steps = 0;
+        self.pos.to_vec()
+    }
+    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
+        envs::check_action(self.id(), action, 2)?;
+        for (p, a) in self.pos.iter_mut().zip(action) {
+            *p += 0.25 * a.clamp(-1.0, 1.0);
+        }
+        self.steps += 1;
+        let terminated = self.pos.iter().any(|p| p.abs() > 2.0);
+        Ok(Step {
+            obs: self.pos.to_vec(),
+            reward: 1.0 - self.pos[0].abs() - self.pos[1].abs(),
+            terminated,
+            truncated: !terminated && self.steps as usize >= Self::LIMIT,
+            ..Step::default()
+        })
+    }
+    fn qpos(&self) -> Vec<f64> {
+        self.pos.to_vec()
+    }
+    fn qvel(&self) -> Vec<f64> {
+        vec![]
+    }
+    fn set_state(&mut self, qpos: &[f64], _qvel: &[f64]) -> Result<(), EnvError> {
+        self.pos.copy_from_slice(&qpos[..2]);
+        Ok(())
+    }
+    fn snapshot(&self) -> EnvSnapshot {
+        EnvSnapshot {
+            env_id: self.id().into(),
+            elapsed_steps: self.steps,
+            rng: self.rng.clone(),
+            values: BTreeMap::from([("pos".to_string(), self.pos.to_vec())]),
+        }
+    }
+    fn restore(&mut self, snap: &EnvSnapshot) -> Result<(), EnvError> {
+        let pos = snap.value("pos", 2)?;
+        self.pos.copy_from_slice(pos);
+        self.steps = snap.elapsed_steps;
+        self.rng = snap.rng.clone();
+        Ok(())
+    }
+}
+
+/// Expert demonstrations for `PointEnv` (the expert steers to the origin): `n` trajectories
+/// from seeded resets, plus one that runs off the board and terminates (so expert absorbing
+/// states are exercised). Written as a ValueDICE npz.
+pub fn write_point_demos(path: &Path, n: usize) {
+    let mut env = PointEnv::new();
+    let mut trajs = Vec::new();
+    for i in 0..=n {
+        let mut obs = env.reset(Some(100 + i as u64));
+        let (mut s, mut a, mut s2) = (vec![], vec![], vec![]);
+        let end = loop {
+            let act: Vec<f64> = if i == n {
+                vec![1.0, 1.0]
+            } else {
+                obs.iter().map(|x| (-3.0 * x).clamp(-1.0, 1.0)).collect()
+            };
+            let step = env.step(&act).unwrap();
+            s.extend(obs.iter().map(|&x| x as f32));
+            a.extend(act.iter().map(|&x| x as f32));
+            s2.extend(step.obs.iter().map(|&x| x as f32));
+            obs = step.obs;
+            if step.terminated {
+                break End::Terminated;
+            }
+            if step.truncated {
+                break End::Truncated;
+            }
+        };
+        trajs.push(Trajectory::new(2, 2, s, a, s2, end).unwrap());
+    }
+    demos::write_npz(path, &trajs).unwrap();
+}
+
+/// A registry with the built-in envs plus `Point`.
+pub fn registry_with_point() -> trainer::EnvRegistry {
+    let mut r = trainer::EnvRegistry::builtin();
+    r.register("Point", |_opts| {
+        Ok(Box::new(PointEnv::new()) as Box<dyn Env>)
+    });
+    r
+}

@@ -12,7 +12,10 @@ pub fn write(path: &Path, bytes: &[u8]) -> Result<()> {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     let result = (|| {
         let mut f = File::create(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
@@ -21,7 +24,9 @@ pub fn write(path: &Path, bytes: &[u8]) -> Result<()> {
         drop(f);
         fs::rename(&tmp, path).map_err(|e| TrainError::io(path, e))?;
         // The rename is durable only once the directory entry is on disk.
-        File::open(dir).and_then(|d| d.sync_all()).map_err(|e| TrainError::io(dir, e))
+        File::open(dir)
+            .and_then(|d| d.sync_all())
+            .map_err(|e| TrainError::io(dir, e))
     })();
     if result.is_err() {
         let _ = fs::remove_file(&tmp);
@@ -39,7 +44,10 @@ mod tests {
         super::write(&p, b"one").unwrap();
         super::write(&p, b"two!").unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"two!");
-        let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
         assert_eq!(names.len(), 1, "{names:?}");
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -75,17 +75,25 @@ impl Checkpoint {
     }
 
     pub fn load(path: &Path) -> Result<Checkpoint> {
-        let bad = |message: String| TrainError::Checkpoint { path: path.to_path_buf(), message };
+        let bad = |message: String| TrainError::Checkpoint {
+            path: path.to_path_buf(),
+            message,
+        };
         let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
         if bytes.len() < 48 || &bytes[..8] != MAGIC {
-            return Err(bad("not a sparsedice checkpoint (bad magic or too short)".into()));
+            return Err(bad(
+                "not a sparsedice checkpoint (bad magic or too short)".into()
+            ));
         }
         let mut len = [0u8; 8];
         len.copy_from_slice(&bytes[8..16]);
         let len = u64::from_le_bytes(len);
         let payload = &bytes[48..];
         if payload.len() as u64 != len {
-            return Err(bad(format!("truncated: payload has {} of {len} bytes", payload.len())));
+            return Err(bad(format!(
+                "truncated: payload has {} of {len} bytes",
+                payload.len()
+            )));
         }
         if Sha256::digest(payload).as_slice() != &bytes[16..48] {
             return Err(bad("checksum mismatch (corrupted file)".into()));

@@ -73,11 +73,16 @@ impl<'de> Deserialize<'de> for OffsetConfig {
                     .map_err(|_| E::custom(format!("offset must be >= 0, got {v}")))
                     .and_then(|v| self.visit_u64(v))
             }
-            fn visit_str<E: serde::de::Error>(self, v: &str) -> std::result::Result<Self::Value, E> {
+            fn visit_str<E: serde::de::Error>(
+                self,
+                v: &str,
+            ) -> std::result::Result<Self::Value, E> {
                 if v == "random" {
                     Ok(OffsetConfig::Random)
                 } else {
-                    Err(E::custom(format!("offset must be a number or `random`, got `{v}`")))
+                    Err(E::custom(format!(
+                        "offset must be a number or `random`, got `{v}`"
+                    )))
                 }
             }
         }
@@ -97,7 +102,10 @@ pub struct EnvConfig {
 
 impl Default for EnvConfig {
     fn default() -> Self {
-        EnvConfig { ant_contact_forces: true, terminate_when_unhealthy: true }
+        EnvConfig {
+            ant_contact_forces: true,
+            terminate_when_unhealthy: true,
+        }
     }
 }
 
@@ -230,7 +238,9 @@ impl Config {
     pub fn demos_path(&self) -> PathBuf {
         match &self.demos {
             Some(p) => p.clone(),
-            None => self.demos_dir.join(format!("{}-v2.npz", env_base_name(&self.env))),
+            None => self
+                .demos_dir
+                .join(format!("{}-v2.npz", env_base_name(&self.env))),
         }
     }
 
@@ -268,13 +278,22 @@ impl Config {
             return bad("eval_episodes", "must be at least 1".into());
         }
         if !(self.action_noise.is_finite() && self.action_noise >= 0.0) {
-            return bad("action_noise", format!("must be finite and >= 0, got {}", self.action_noise));
+            return bad(
+                "action_noise",
+                format!("must be finite and >= 0, got {}", self.action_noise),
+            );
         }
         if self.replay_capacity == Some(0) {
-            return bad("replay_capacity", "must be at least 1 (or null for unbounded)".into());
+            return bad(
+                "replay_capacity",
+                "must be at least 1 (or null for unbounded)".into(),
+            );
         }
         if self.algo != Algo::Bc && self.start_training == 0 {
-            return bad("start_training", "must be at least 1 (updates need replay data)".into());
+            return bad(
+                "start_training",
+                "must be at least 1 (updates need replay data)".into(),
+            );
         }
         match &self.sampler {
             SamplerConfig::Uniform { p } | SamplerConfig::Snippets { p, .. }
@@ -337,7 +356,13 @@ mod tests {
         .unwrap();
         assert_eq!(c.max_env_steps, 500_000);
         assert_eq!(c.eval_interval, 2000);
-        assert_eq!(c.sampler, SamplerConfig::Periodic { t: 20, offset: OffsetConfig::Random });
+        assert_eq!(
+            c.sampler,
+            SamplerConfig::Periodic {
+                t: 20,
+                offset: OffsetConfig::Random
+            }
+        );
         assert_eq!(c.demos_path(), PathBuf::from("data/demos/Walker2d-v2.npz"));
     }
 
@@ -354,13 +379,17 @@ mod tests {
 
     #[test]
     fn malformed_yaml_has_location() {
-        let e = Config::from_yaml("env: [Hopper\nseed: 1\n", "bad.yaml").unwrap_err().to_string();
+        let e = Config::from_yaml("env: [Hopper\nseed: 1\n", "bad.yaml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("line"), "{e}");
     }
 
     #[test]
     fn wrong_type_names_the_key() {
-        let e = Config::from_yaml("seed: 0\nbatch_size: 2.5\n", "t").unwrap_err().to_string();
+        let e = Config::from_yaml("seed: 0\nbatch_size: 2.5\n", "t")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("batch_size") || e.contains("line 2"), "{e}");
     }
 
@@ -380,7 +409,8 @@ mod tests {
 
     #[test]
     fn resolved_yaml_round_trips() {
-        let c = Config::from_yaml("sampler: {kind: snippets, len: 50, p: 0.1}\nseed: 7", "t").unwrap();
+        let c =
+            Config::from_yaml("sampler: {kind: snippets, len: 50, p: 0.1}\nseed: 7", "t").unwrap();
         let back = Config::from_yaml(&c.to_yaml().unwrap(), "resolved").unwrap();
         assert_eq!(back.to_yaml().unwrap(), c.to_yaml().unwrap());
         assert_eq!(back.seed, 7);

@@ -108,7 +108,9 @@ mod tests {
     }
 
     fn parse(s: &str) -> Result<u64, String> {
-        serde_norway::from_str::<T>(s).map(|t| t.n).map_err(|e| e.to_string())
+        serde_norway::from_str::<T>(s)
+            .map(|t| t.n)
+            .map_err(|e| e.to_string())
     }
 
     #[test]
@@ -123,9 +125,14 @@ mod tests {
 
     #[test]
     fn rejects_fractions_negatives_and_words() {
-        for bad in ["n: 2.5", "n: -3", "n: 1e-3", "n: lots", "n: .inf", "n: 1e300"] {
+        for bad in [
+            "n: 2.5", "n: -3", "n: 1e-3", "n: lots", "n: .inf", "n: 1e300",
+        ] {
             let e = parse(bad).unwrap_err();
-            assert!(e.contains("whole number") || e.contains("non-negative"), "{bad}: {e}");
+            assert!(
+                e.contains("whole number") || e.contains("non-negative"),
+                "{bad}: {e}"
+            );
         }
     }
 }

@@ -29,6 +29,8 @@ pub enum TrainError {
         #[source]
         source: std::io::Error,
     },
+    #[error("learner: {0}")]
+    Learner(#[from] sparsedice_core::CoreError),
     #[error("demonstrations: {0}")]
     Demos(#[from] demos::DemoError),
     #[error("demonstrations {path}: {message}")]
@@ -61,7 +63,10 @@ pub enum TrainError {
 
 impl TrainError {
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        TrainError::Io { path: path.into(), source }
+        TrainError::Io {
+            path: path.into(),
+            source,
+        }
     }
 
     /// The process exit code this error maps to.

@@ -4,9 +4,8 @@
 
 use crate::config::{Config, OffsetConfig, SamplerConfig};
 use crate::error::{Result, TrainError};
-use demos::{Normalizer, Offset, Sampler};
+use demos::{EnvSpec, Normalizer, Offset, Sampler};
 use rand::{Rng, RngExt};
-use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 
 /// Expert transitions ready for the learner: normalized, `obs_dim` = env obs dim + 1.
@@ -22,6 +21,8 @@ pub struct ExpertData {
     pub s: Vec<f32>,
     pub a: Vec<f32>,
     pub s2: Vec<f32>,
+    /// The kept expert actions, from which the contrast actions ã are drawn.
+    pub action_pool: Vec<f32>,
     pub normalizer: Normalizer,
 }
 
@@ -36,7 +37,7 @@ impl ExpertData {
     }
 
     /// Fill an expert batch (rows uniformly with replacement) and the contrast actions ã
-    /// (expert actions drawn independently at random from the same data).
+    /// (drawn independently from the kept expert actions).
     pub fn sample<R: Rng>(&self, rng: &mut R, b: &mut BatchBuffers) {
         let (od, ad, n) = (self.obs_dim, self.act_dim, self.len());
         for r in 0..b.rows {
@@ -44,8 +45,9 @@ impl ExpertData {
             b.expert_s[r * od..(r + 1) * od].copy_from_slice(&self.s[i * od..(i + 1) * od]);
             b.expert_a[r * ad..(r + 1) * ad].copy_from_slice(&self.a[i * ad..(i + 1) * ad]);
             b.expert_s2[r * od..(r + 1) * od].copy_from_slice(&self.s2[i * od..(i + 1) * od]);
-            let j = rng.random_range(0..n);
-            b.expert_contrast_a[r * ad..(r + 1) * ad].copy_from_slice(&self.a[j * ad..(j + 1) * ad]);
+            let j = rng.random_range(0..self.action_pool.len() / ad);
+            b.expert_contrast_a[r * ad..(r + 1) * ad]
+                .copy_from_slice(&self.action_pool[j * ad..(j + 1) * ad]);
         }
     }
 }
@@ -98,20 +100,10 @@ impl BatchBuffers {
 }
 
 /// Normalize one raw observation and append the absorbing indicator (0):
-/// x' = (x + shift) · scale, computed in f64 and rounded once to f32.
-pub fn encode_obs(raw: &[f64], norm: &Normalizer, out: &mut [f32]) {
-    let n = raw.len();
-    for i in 0..n {
-        out[i] = ((raw[i] + norm.shift[i] as f64) * norm.scale[i] as f64) as f32;
-    }
-    out[n] = 0.0;
-}
-
-/// Hex sha256 of a file.
-pub fn sha256_file(path: &Path) -> Result<String> {
-    let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
-    let digest = Sha256::digest(&bytes);
-    Ok(digest.iter().map(|b| format!("{b:02x}")).collect())
+/// x' = (x + shift) · scale, computed in f64 and rounded once to f32 — exactly as the expert
+/// states were (demos::Normalizer::observe).
+pub fn encode_obs(raw: &[f64], norm: &Normalizer, out: &mut [f32]) -> Result<()> {
+    norm.observe(raw, out).map_err(TrainError::from)
 }
 
 /// What to do with the trajectories: thin the chosen ones, or run the diversity protocol.
@@ -131,13 +123,18 @@ fn plan(cfg: &SamplerConfig) -> Plan {
                 OffsetConfig::Random => Offset::Random,
             },
         },
-        SamplerConfig::Snippets { len, p } => Sampler::Snippets { len: len as usize, p },
+        SamplerConfig::Snippets { len, p } => Sampler::Snippets {
+            len: len as usize,
+            p,
+        },
         SamplerConfig::Diversity { budget } => return Plan::Diversity(budget),
     })
 }
 
-/// Load, choose, thin and normalize the demonstrations for an env with the given dims.
-pub fn load(cfg: &Config, obs_dim: usize, act_dim: usize) -> Result<ExpertData> {
+/// Load, choose, thin and normalize the demonstrations for `env`'s dimensions. When the
+/// file's directory has a sha256 manifest (written by `cargo xtask fetch-demos`), the file is
+/// verified against it first.
+pub fn load(cfg: &Config, env: &dyn envs::Env) -> Result<ExpertData> {
     let path = cfg.demos_path();
     if !path.is_file() {
         return Err(TrainError::DemoFile {
@@ -147,33 +144,50 @@ pub fn load(cfg: &Config, obs_dim: usize, act_dim: usize) -> Result<ExpertData> 
                 .into(),
         });
     }
-    let sha256 = sha256_file(&path)?;
-    let trajs = demos::read_npz(&path, Some(obs_dim), Some(act_dim))?;
+    let name = crate::config::env_base_name(&cfg.env);
+    let spec = EnvSpec::new(name, env.obs_dim(), env.act_dim(), env.max_episode_steps());
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let (trajs, sha256) = if dir.join(demos::manifest::FILE_NAME).is_file() {
+        demos::manifest::load_verified(&path, &spec)?
+    } else {
+        (
+            demos::read_npz(&path, &spec)?,
+            demos::manifest::sha256_file(&path)?,
+        )
+    };
     if cfg.num_trajectories > trajs.len() {
         return Err(TrainError::Invalid {
             key: "num_trajectories",
-            message: format!("{} requested but {} holds only {}", cfg.num_trajectories, path.display(), trajs.len()),
+            message: format!(
+                "{} requested but {} holds only {}",
+                cfg.num_trajectories,
+                path.display(),
+                trajs.len()
+            ),
         });
     }
     let set = match plan(&cfg.sampler) {
-        Plan::Diversity(budget) => demos::diversity(&trajs, cfg.num_trajectories, budget, cfg.seed)?,
+        Plan::Diversity(budget) => {
+            demos::diversity(&trajs, cfg.num_trajectories, budget, cfg.seed)?.1
+        }
         Plan::Subsample(sampler) => {
-            let chosen = demos::choose_trajectories(&trajs, cfg.num_trajectories, cfg.seed);
+            let chosen = demos::choose_trajectories(&trajs, cfg.num_trajectories, cfg.seed)?;
             demos::subsample(&chosen, &sampler, cfg.seed)?
         }
     };
-    let normalizer = set.normalizer();
-    let arrays = set.to_training(&normalizer);
+    let normalizer = set.normalizer()?;
+    let arrays = set.to_training(&normalizer)?;
     Ok(ExpertData {
         path,
         sha256,
         trajectories_in_file: trajs.len(),
         examples: set.len(),
-        obs_dim: obs_dim + 1,
-        act_dim,
+        obs_dim: arrays.obs_dim,
+        act_dim: arrays.act_dim,
         s: arrays.states,
         a: arrays.actions,
         s2: arrays.next_states,
+        action_pool: arrays.action_pool,
         normalizer,
     })
 }

@@ -104,32 +104,52 @@ fn run_train(a: TrainArgs) -> Result<i32, TrainError> {
         stop_after_env_steps: a.stop_after_env_steps,
         inject_nan_at_update: a.inject_nan_at_update,
     };
-    Ok(match trainer::train(&cfg, &opts, &EnvRegistry::builtin())? {
-        Outcome::Completed { run_dir, final_return, best_return } => {
-            eprintln!(
-                "done: {} (final eval return {final_return:.1}, best {best_return:.1})",
-                run_dir.display()
-            );
-            exit_code::OK
-        }
-        Outcome::AlreadyComplete { run_dir } => {
-            eprintln!("{} is already complete; nothing to do", run_dir.display());
-            exit_code::OK
-        }
-        Outcome::Interrupted { run_dir, env_step, signal } => {
-            let by = signal.map_or("stop_after_env_steps", trainer::signals::name);
-            eprintln!(
-                "stopped by {by} at env step {env_step}; checkpoint in {}; rerun the same command to resume",
-                run_dir.display()
-            );
-            exit_code::INTERRUPTED
-        }
-    })
+    Ok(
+        match trainer::train(&cfg, &opts, &EnvRegistry::builtin())? {
+            Outcome::Completed {
+                run_dir,
+                final_return,
+                best_return,
+            } => {
+                eprintln!(
+                    "done: {} (final eval return {final_return:.1}, best {best_return:.1})",
+                    run_dir.display()
+                );
+                exit_code::OK
+            }
+            Outcome::AlreadyComplete { run_dir } => {
+                eprintln!("{} is already complete; nothing to do", run_dir.display());
+                exit_code::OK
+            }
+            Outcome::Interrupted {
+                run_dir,
+                env_step,
+                signal,
+            } => {
+                let by = signal.map_or("stop_after_env_steps", trainer::signals::name);
+                eprintln!(
+                    "stopped by {by} at env step {env_step}; checkpoint in {}; rerun the same command to resume",
+                    run_dir.display()
+                );
+                exit_code::INTERRUPTED
+            }
+        },
+    )
 }
 
 fn run_eval(a: EvalArgs) -> Result<i32, TrainError> {
-    let env_cfg = EnvConfig { ant_contact_forces: !a.no_ant_contact_forces, ..EnvConfig::default() };
-    let r = trainer::eval_policy(&a.policy, a.env.as_deref(), a.episodes, a.seed, &env_cfg, &EnvRegistry::builtin())?;
+    let env_cfg = EnvConfig {
+        ant_contact_forces: !a.no_ant_contact_forces,
+        ..EnvConfig::default()
+    };
+    let r = trainer::eval_policy(
+        &a.policy,
+        a.env.as_deref(),
+        a.episodes,
+        a.seed,
+        &env_cfg,
+        &EnvRegistry::builtin(),
+    )?;
     let s = r.summary();
     if a.json {
         let v = serde_json::json!({

@@ -109,8 +109,13 @@ impl MetricsWriter {
     /// Open `path`: fresh (header only) when `keep` is None, else cut back to `keep` bytes.
     pub fn open(path: &Path, keep: Option<u64>) -> Result<MetricsWriter> {
         let io = |e| TrainError::io(path, e);
-        let mut file =
-            OpenOptions::new().read(true).write(true).create(true).truncate(false).open(path).map_err(io)?;
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)
+            .map_err(io)?;
         let len = match keep {
             Some(n) => {
                 let have = file.metadata().map_err(io)?.len();
@@ -134,19 +139,27 @@ impl MetricsWriter {
             }
         };
         file.seek(SeekFrom::Start(len)).map_err(io)?;
-        Ok(MetricsWriter { path: path.to_path_buf(), file, len })
+        Ok(MetricsWriter {
+            path: path.to_path_buf(),
+            file,
+            len,
+        })
     }
 
     pub fn write(&mut self, row: &Row) -> Result<()> {
         let line = row.to_csv();
-        self.file.write_all(line.as_bytes()).map_err(|e| TrainError::io(&self.path, e))?;
+        self.file
+            .write_all(line.as_bytes())
+            .map_err(|e| TrainError::io(&self.path, e))?;
         self.len += line.len() as u64;
         Ok(())
     }
 
     /// Make the rows durable; returns the length a checkpoint should record.
     pub fn sync(&mut self) -> Result<u64> {
-        self.file.sync_data().map_err(|e| TrainError::io(&self.path, e))?;
+        self.file
+            .sync_data()
+            .map_err(|e| TrainError::io(&self.path, e))?;
         Ok(self.len)
     }
 }
@@ -155,8 +168,15 @@ impl MetricsWriter {
 pub fn read(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
     let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
     let mut lines = text.lines();
-    let header = lines.next().unwrap_or_default().split(',').map(String::from).collect();
-    let rows = lines.map(|l| l.split(',').map(String::from).collect()).collect();
+    let header = lines
+        .next()
+        .unwrap_or_default()
+        .split(',')
+        .map(String::from)
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
     Ok((header, rows))
 }
 
@@ -169,7 +189,10 @@ mod tests {
         let s = EvalSummary::from_episodes(&[1.0, 2.0, 4.0], &[10, 20, 30]);
         assert_eq!(s.return_mean, 7.0 / 3.0);
         assert!((s.return_std - 1.247219128924647).abs() < 1e-12);
-        assert_eq!((s.return_min, s.return_max, s.length_mean), (1.0, 4.0, 20.0));
+        assert_eq!(
+            (s.return_min, s.return_max, s.length_mean),
+            (1.0, 4.0, 20.0)
+        );
     }
 
     #[test]
@@ -178,12 +201,24 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("metrics.csv");
         let mut w = MetricsWriter::open(&p, None).unwrap();
-        w.write(&Row { env_step: 1, ..Row::default() }).unwrap();
+        w.write(&Row {
+            env_step: 1,
+            ..Row::default()
+        })
+        .unwrap();
         let keep = w.sync().unwrap();
-        w.write(&Row { env_step: 2, ..Row::default() }).unwrap();
+        w.write(&Row {
+            env_step: 2,
+            ..Row::default()
+        })
+        .unwrap();
         drop(w);
         let mut w = MetricsWriter::open(&p, Some(keep)).unwrap();
-        w.write(&Row { env_step: 3, ..Row::default() }).unwrap();
+        w.write(&Row {
+            env_step: 3,
+            ..Row::default()
+        })
+        .unwrap();
         drop(w);
         let (h, rows) = read(&p).unwrap();
         assert_eq!(h, COLUMNS);

@@ -32,19 +32,26 @@ pub struct PolicyFile {
 
 impl PolicyFile {
     pub fn normalizer(&self) -> Normalizer {
-        Normalizer { shift: self.normalizer_shift.clone(), scale: self.normalizer_scale.clone() }
+        Normalizer {
+            shift: self.normalizer_shift.clone(),
+            scale: self.normalizer_scale.clone(),
+        }
     }
 
     pub fn save(&self, path: &Path) -> Result<()> {
-        let text = serde_json::to_string(self)
-            .map_err(|e| TrainError::Policy { path: path.to_path_buf(), message: e.to_string() })?;
+        let text = serde_json::to_string(self).map_err(|e| TrainError::Policy {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
         crate::atomic::write(path, text.as_bytes())
     }
 
     pub fn load(path: &Path) -> Result<PolicyFile> {
         let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
-        let p: PolicyFile = serde_json::from_str(&text)
-            .map_err(|e| TrainError::Policy { path: path.to_path_buf(), message: e.to_string() })?;
+        let p: PolicyFile = serde_json::from_str(&text).map_err(|e| TrainError::Policy {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
         if p.format != POLICY_FORMAT {
             return Err(TrainError::Policy {
                 path: path.to_path_buf(),
@@ -54,7 +61,11 @@ impl PolicyFile {
         if p.normalizer_shift.len() != p.obs_dim || p.normalizer_scale.len() != p.obs_dim {
             return Err(TrainError::Policy {
                 path: path.to_path_buf(),
-                message: format!("normalizer has {} entries, obs_dim is {}", p.normalizer_shift.len(), p.obs_dim),
+                message: format!(
+                    "normalizer has {} entries, obs_dim is {}",
+                    p.normalizer_shift.len(),
+                    p.obs_dim
+                ),
             });
         }
         Ok(p)
@@ -80,17 +91,44 @@ impl Rollouts {
 pub enum RolloutError {
     /// The actor produced a non-finite action (a diverged learner).
     NonFinite { episode: usize, step: usize },
-    Env { episode: usize, step: usize, source: envs::EnvError },
+    Env {
+        episode: usize,
+        step: usize,
+        source: envs::EnvError,
+    },
+    /// The env's observation does not fit the normalizer.
+    Obs {
+        episode: usize,
+        step: usize,
+        message: String,
+    },
 }
 
 impl std::fmt::Display for RolloutError {
     fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
         match self {
             RolloutError::NonFinite { episode, step } => {
-                write!(f, "non-finite action in evaluation episode {episode}, step {step}")
+                write!(
+                    f,
+                    "non-finite action in evaluation episode {episode}, step {step}"
+                )
             }
-            RolloutError::Env { episode, step, source } => {
-                write!(f, "env error in evaluation episode {episode}, step {step}: {source}")
+            RolloutError::Env {
+                episode,
+                step,
+                source,
+            } => {
+                write!(
+                    f,
+                    "env error in evaluation episode {episode}, step {step}: {source}"
+                )
+            }
+            RolloutError::Obs {
+                episode,
+                step,
+                message,
+            } => {
+                write!(f, "evaluation episode {episode}, step {step}: {message}")
             }
         }
     }
@@ -111,10 +149,20 @@ pub fn evaluate(
     let mut obs = vec![0.0f32; od + 1];
     let mut act = vec![0.0f32; ad];
     let mut env_act = vec![0.0f64; ad];
-    let mut out = Rollouts { returns: Vec::with_capacity(episodes), lengths: Vec::with_capacity(episodes), warnings: 0 };
+    let mut out = Rollouts {
+        returns: Vec::with_capacity(episodes),
+        lengths: Vec::with_capacity(episodes),
+        warnings: 0,
+    };
+    let mut step = envs::Step::default();
     for episode in 0..episodes {
         let raw = env.reset(if episode == 0 { Some(seed) } else { None });
-        encode_obs(&raw, norm, &mut obs);
+        let obs_err = |step: usize, e: TrainError| RolloutError::Obs {
+            episode,
+            step,
+            message: e.to_string(),
+        };
+        encode_obs(&raw, norm, &mut obs).map_err(|e| obs_err(0, e))?;
         let (mut ret, mut len) = (0.0, 0usize);
         loop {
             actor.mode(&obs, &mut act);
@@ -122,16 +170,19 @@ pub fn evaluate(
                 return Err(RolloutError::NonFinite { episode, step: len });
             }
             to_env_action(&act, &center, &half, &mut env_act);
-            let step = env
-                .step(&env_act)
-                .map_err(|source| RolloutError::Env { episode, step: len, source })?;
+            env.step_into(&env_act, &mut step)
+                .map_err(|source| RolloutError::Env {
+                    episode,
+                    step: len,
+                    source,
+                })?;
             ret += step.reward;
             len += 1;
-            out.warnings += step.warnings as u64;
+            out.warnings += u64::from(step.warnings);
             if step.terminated || step.truncated || len >= env.max_episode_steps() {
                 break;
             }
-            encode_obs(&step.obs, norm, &mut obs);
+            encode_obs(&step.obs, norm, &mut obs).map_err(|e| obs_err(len, e))?;
         }
         out.returns.push(ret);
         out.lengths.push(len);

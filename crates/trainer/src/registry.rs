@@ -8,7 +8,8 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 /// Builds a fresh environment instance.
-pub type EnvFactory = Arc<dyn Fn(&EnvOptions) -> std::result::Result<Box<dyn Env>, EnvError> + Send + Sync>;
+pub type EnvFactory =
+    Arc<dyn Fn(&EnvOptions) -> std::result::Result<Box<dyn Env>, EnvError> + Send + Sync>;
 
 #[derive(Clone)]
 pub struct EnvRegistry {
@@ -24,7 +25,9 @@ impl Default for EnvRegistry {
 impl EnvRegistry {
     /// No environments at all.
     pub fn empty() -> Self {
-        EnvRegistry { factories: BTreeMap::new() }
+        EnvRegistry {
+            factories: BTreeMap::new(),
+        }
     }
 
     /// Hopper, HalfCheetah, Walker2d, Ant (from the `envs` crate).
@@ -55,11 +58,17 @@ impl EnvRegistry {
             .factories
             .get(name)
             .or_else(|| self.factories.get(env_base_name(name)))
-            .ok_or_else(|| TrainError::UnknownEnv { name: name.to_string(), known: self.names().join(", ") })?;
+            .ok_or_else(|| TrainError::UnknownEnv {
+                name: name.to_string(),
+                known: self.names().join(", "),
+            })?;
         let opts = EnvOptions {
             ant_contact_forces: cfg.ant_contact_forces,
             terminate_when_unhealthy: cfg.terminate_when_unhealthy,
         };
-        factory(&opts).map_err(|source| TrainError::Env { env: name.to_string(), source })
+        factory(&opts).map_err(|source| TrainError::Env {
+            env: name.to_string(),
+            source,
+        })
     }
 }

@@ -100,7 +100,11 @@ impl ReplayBuffer {
     /// Row `i` as (s, a, s') (in storage order; for inspection and tests).
     pub fn row(&self, i: usize) -> (&[f32], &[f32], &[f32]) {
         let (od, ad) = (self.obs_dim, self.act_dim);
-        (&self.s[i * od..(i + 1) * od], &self.a[i * ad..(i + 1) * ad], &self.s2[i * od..(i + 1) * od])
+        (
+            &self.s[i * od..(i + 1) * od],
+            &self.a[i * ad..(i + 1) * ad],
+            &self.s2[i * od..(i + 1) * od],
+        )
     }
 }
 
@@ -152,7 +156,9 @@ mod tests {
         for r in 0..7 {
             let found = (0..rb.len()).any(|i| {
                 let (rs, ra, rs2) = rb.row(i);
-                rs == &s[r * 3..r * 3 + 3] && ra == &a[r * 2..r * 2 + 2] && rs2 == &s2[r * 3..r * 3 + 3]
+                rs == &s[r * 3..r * 3 + 3]
+                    && ra == &a[r * 2..r * 2 + 2]
+                    && rs2 == &s2[r * 3..r * 3 + 3]
             });
             assert!(found, "row {r}");
         }

@@ -18,7 +18,13 @@ use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
 /// Keys that may differ when resuming (they do not change what the run computes).
-pub const RESUME_FREE_KEYS: [&str; 5] = ["run_dir", "out_dir", "demos", "demos_dir", "checkpoint_interval"];
+pub const RESUME_FREE_KEYS: [&str; 5] = [
+    "run_dir",
+    "out_dir",
+    "demos",
+    "demos_dir",
+    "checkpoint_interval",
+];
 
 pub struct RunDir {
     pub path: PathBuf,
@@ -27,7 +33,9 @@ pub struct RunDir {
 impl RunDir {
     pub fn create(path: &Path) -> Result<RunDir> {
         std::fs::create_dir_all(path).map_err(|e| TrainError::io(path, e))?;
-        Ok(RunDir { path: path.to_path_buf() })
+        Ok(RunDir {
+            path: path.to_path_buf(),
+        })
     }
 
     pub fn file(&self, name: &str) -> PathBuf {
@@ -44,8 +52,10 @@ impl RunDir {
 
     pub fn write_json<T: Serialize>(&self, name: &str, value: &T) -> Result<()> {
         let path = self.file(name);
-        let mut text = serde_json::to_string_pretty(value)
-            .map_err(|e| TrainError::RunDir { path: path.clone(), message: e.to_string() })?;
+        let mut text = serde_json::to_string_pretty(value).map_err(|e| TrainError::RunDir {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
         text.push('\n');
         atomic::write(&path, text.as_bytes())
     }
@@ -55,14 +65,23 @@ impl RunDir {
         match std::fs::read_to_string(&path) {
             Ok(t) => serde_json::from_str(&t)
                 .map(Some)
-                .map_err(|e| TrainError::RunDir { path, message: format!("{name}: {e}") }),
+                .map_err(|e| TrainError::RunDir {
+                    path,
+                    message: format!("{name}: {e}"),
+                }),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
             Err(e) => Err(TrainError::io(path, e)),
         }
     }
 
     /// `state` is one of running | interrupted | diverged | complete.
-    pub fn write_status(&self, state: &str, env_step: u64, update: u64, extra: Value) -> Result<()> {
+    pub fn write_status(
+        &self,
+        state: &str,
+        env_step: u64,
+        update: u64,
+        extra: Value,
+    ) -> Result<()> {
         let mut v = json!({ "state": state, "env_step": env_step, "update": update });
         if let (Some(m), Value::Object(e)) = (v.as_object_mut(), extra) {
             m.extend(e);
@@ -71,7 +90,9 @@ impl RunDir {
     }
 
     pub fn is_complete(&self) -> Result<bool> {
-        Ok(self.read_json("status.json")?.is_some_and(|s| s["state"] == "complete"))
+        Ok(self
+            .read_json("status.json")?
+            .is_some_and(|s| s["state"] == "complete"))
     }
 }
 
@@ -80,7 +101,10 @@ impl RunDir {
 pub fn config_difference(saved_yaml: &str, current: &Config) -> Result<Option<String>> {
     let saved: Config = Config::from_yaml(saved_yaml, "<checkpoint config>")?;
     let to_value = |c: &Config| {
-        serde_json::to_value(c).map_err(|e| TrainError::Config { path: "<resolved>".into(), message: e.to_string() })
+        serde_json::to_value(c).map_err(|e| TrainError::Config {
+            path: "<resolved>".into(),
+            message: e.to_string(),
+        })
     };
     let (a, b) = (to_value(&saved)?, to_value(current)?);
     let (Value::Object(a), Value::Object(b)) = (a, b) else {

@@ -54,9 +54,19 @@ pub struct TrainOptions {
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum Outcome {
-    Completed { run_dir: PathBuf, final_return: f64, best_return: f64 },
-    AlreadyComplete { run_dir: PathBuf },
-    Interrupted { run_dir: PathBuf, env_step: u64, signal: Option<i32> },
+    Completed {
+        run_dir: PathBuf,
+        final_return: f64,
+        best_return: f64,
+    },
+    AlreadyComplete {
+        run_dir: PathBuf,
+    },
+    Interrupted {
+        run_dir: PathBuf,
+        env_step: u64,
+        signal: Option<i32>,
+    },
 }
 
 /// Loop-RNG stream, kept apart from the learner's and the samplers' (which use `seed`).
@@ -66,7 +76,13 @@ const LOOP_STREAM: u64 = 0x5EED_1007;
 struct PendingEval<'s> {
     row: Row,
     actor: Actor,
-    handle: ScopedJoinHandle<'s, (Box<dyn Env>, std::result::Result<Rollouts, policy::RolloutError>)>,
+    handle: ScopedJoinHandle<
+        's,
+        (
+            Box<dyn Env>,
+            std::result::Result<Rollouts, policy::RolloutError>,
+        ),
+    >,
 }
 
 /// Everything the loop mutates.
@@ -106,7 +122,8 @@ impl Run {
             metrics_len,
         };
         ck.save(&self.dir.checkpoint())?;
-        self.last_checkpoint = format!("{} at env step {env_step}", self.dir.checkpoint().display());
+        self.last_checkpoint =
+            format!("{} at env step {env_step}", self.dir.checkpoint().display());
         Ok(())
     }
 
@@ -178,8 +195,16 @@ impl Run {
     }
 
     /// Wait for the pending evaluation, write its row and the policy files.
-    fn finish_eval(&mut self, p: PendingEval<'_>, eval_env: &mut Option<Box<dyn Env>>, pb: &ProgressBar) -> Result<f64> {
-        let (env, result) = p.handle.join().map_err(|_| self.diverged("evaluation thread panicked".into()))?;
+    fn finish_eval(
+        &mut self,
+        p: PendingEval<'_>,
+        eval_env: &mut Option<Box<dyn Env>>,
+        pb: &ProgressBar,
+    ) -> Result<f64> {
+        let (env, result) = p
+            .handle
+            .join()
+            .map_err(|_| self.diverged("evaluation thread panicked".into()))?;
         *eval_env = Some(env);
         let rollouts = result.map_err(|e| self.diverged(e.to_string()))?;
         let mut row = p.row;
@@ -220,7 +245,10 @@ impl Run {
 /// Train (or resume) the run `cfg` describes. The library entry point; the CLI calls this.
 pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Result<Outcome> {
     cfg.validate()?;
-    let dir_path = opts.run_dir.clone().unwrap_or_else(|| cfg.run_dir_for(opts.config_path.as_deref()));
+    let dir_path = opts
+        .run_dir
+        .clone()
+        .unwrap_or_else(|| cfg.run_dir_for(opts.config_path.as_deref()));
     let dir = RunDir::create(&dir_path)?;
     if dir.is_complete()? && dir.checkpoint().is_file() {
         return Ok(Outcome::AlreadyComplete { run_dir: dir_path });
@@ -228,10 +256,14 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
     let mut env = registry.make(&cfg.env, &cfg.env_options)?;
     let eval_env = registry.make(&cfg.env, &cfg.env_options)?;
     let (obs_dim, act_dim) = (env.obs_dim(), env.act_dim());
-    let expert = expert::load(cfg, obs_dim, act_dim)?;
+    let expert = expert::load(cfg, env.as_ref())?;
     let s_dim = obs_dim + 1;
 
-    let resume = if dir.checkpoint().is_file() { Some(Checkpoint::load(&dir.checkpoint())?) } else { None };
+    let resume = if dir.checkpoint().is_file() {
+        Some(Checkpoint::load(&dir.checkpoint())?)
+    } else {
+        None
+    };
     let run_parts = match resume {
         Some(ck) => {
             if let Some(diff) = rundir::config_difference(&ck.config_yaml, cfg)? {
@@ -254,10 +286,17 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
                 });
             }
             if let Some(snap) = &ck.env {
-                env.restore(snap).map_err(|source| TrainError::Env { env: cfg.env.clone(), source })?;
+                env.restore(snap).map_err(|source| TrainError::Env {
+                    env: cfg.env.clone(),
+                    source,
+                })?;
             }
             let metrics = MetricsWriter::open(&dir.metrics(), Some(ck.metrics_len))?;
-            let label = format!("{} at env step {}", dir.checkpoint().display(), ck.state.env_step);
+            let label = format!(
+                "{} at env step {}",
+                dir.checkpoint().display(),
+                ck.state.env_step
+            );
             note_session(&dir, ck.state.env_step)?;
             (ck.learner, ck.replay, ck.rng, ck.state, metrics, label)
         }
@@ -265,13 +304,17 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
             std::fs::write(dir.file("config.yaml"), cfg.to_yaml()?)
                 .map_err(|e| TrainError::io(dir.file("config.yaml"), e))?;
             write_meta(&dir, cfg, env.as_ref(), &expert)?;
-            let learner = Learner::new(cfg.algo, s_dim, act_dim, &cfg.learner, cfg.seed);
+            let learner = Learner::new(cfg.algo, s_dim, act_dim, &cfg.learner, cfg.seed)?;
             let capacity = cfg.replay_capacity.map(|c| c as usize);
-            let reserve = if cfg.algo == Algo::Bc { 0 } else { cfg.max_env_steps as usize };
+            let reserve = if cfg.algo == Algo::Bc {
+                0
+            } else {
+                cfg.max_env_steps as usize
+            };
             let replay = ReplayBuffer::new(s_dim, act_dim, capacity, reserve);
             let mut obs = vec![0.0; s_dim];
             if cfg.algo != Algo::Bc {
-                encode_obs(&env.reset(Some(cfg.seed)), &expert.normalizer, &mut obs);
+                encode_obs(&env.reset(Some(cfg.seed)), &expert.normalizer, &mut obs)?;
             }
             let state = LoopState {
                 env_step: 0,
@@ -314,7 +357,12 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
     if opts.handle_signals {
         signals::install();
     }
-    run.dir.write_status("running", run.state.env_step, run.learner.updates(), json!({}))?;
+    run.dir.write_status(
+        "running",
+        run.state.env_step,
+        run.learner.updates(),
+        json!({}),
+    )?;
     let pb = progress_bar(opts.progress, cfg.max_env_steps, run.state.env_step);
     let outcome = std::thread::scope(|scope| run_loop(&mut run, eval_env, fresh, opts, &pb, scope));
     pb.finish_and_clear();
@@ -333,49 +381,74 @@ fn run_loop<'s>(
     let (s_dim, act_dim) = (run.expert.obs_dim, run.expert.act_dim);
     let bc = cfg.algo == Algo::Bc;
     let (center, half) = policy::action_affine(run.env.as_ref());
-    let max_ep = run.env.max_episode_steps() as u64;
-    let absorbing = absorbing_state(s_dim);
+    let mut scratch = StepScratch {
+        max_ep: run.env.max_episode_steps() as u64,
+        absorbing: absorbing_state(s_dim),
+        center,
+        half,
+        act: vec![0.0; act_dim],
+        env_act: vec![0.0; act_dim],
+        next_obs: vec![0.0; s_dim],
+        step: envs::Step::default(),
+    };
     let mut buffers = BatchBuffers::new(cfg.batch_size, s_dim, act_dim);
-    let mut act = vec![0.0f32; act_dim];
-    let mut env_act = vec![0.0f64; act_dim];
-    let mut next_obs = vec![0.0f32; s_dim];
     let mut eval_env = Some(eval_env);
     let mut pending: Option<PendingEval<'s>> = None;
     let eval_seed = cfg.seed + 1;
 
     // Spawn the evaluation of the current actor; its row is written when it is joined.
-    let spawn_eval = |run: &mut Run, eval_env: &mut Option<Box<dyn Env>>| -> Option<PendingEval<'s>> {
-        let row = run.take_row();
-        let actor = run.learner.actor().clone();
-        let mut env = eval_env.take()?;
-        let (a, norm, episodes) = (actor.clone(), run.expert.normalizer.clone(), cfg.eval_episodes);
-        let handle = scope.spawn(move || {
-            let r = policy::evaluate(&a, env.as_mut(), &norm, episodes, eval_seed);
-            (env, r)
-        });
-        Some(PendingEval { row, actor, handle })
-    };
+    let spawn_eval =
+        |run: &mut Run, eval_env: &mut Option<Box<dyn Env>>| -> Option<PendingEval<'s>> {
+            let row = run.take_row();
+            let actor = run.learner.actor().clone();
+            let mut env = eval_env.take()?;
+            let (a, norm, episodes) = (
+                actor.clone(),
+                run.expert.normalizer.clone(),
+                cfg.eval_episodes,
+            );
+            let handle = scope.spawn(move || {
+                let r = policy::evaluate(&a, env.as_mut(), &norm, episodes, eval_seed);
+                (env, r)
+            });
+            Some(PendingEval { row, actor, handle })
+        };
 
     if fresh {
         pending = spawn_eval(run, &mut eval_env);
     }
     let mut last_return = f64::NAN;
     while run.state.env_step < cfg.max_env_steps {
-        let stop_hook = opts.stop_after_env_steps.is_some_and(|k| run.state.env_step >= k);
-        let signal = if opts.handle_signals { signals::pending() } else { None };
+        let stop_hook = opts
+            .stop_after_env_steps
+            .is_some_and(|k| run.state.env_step >= k);
+        let signal = if opts.handle_signals {
+            signals::pending()
+        } else {
+            None
+        };
         if signal.is_some() || stop_hook {
             if let Some(p) = pending.take() {
-                last_return = run.finish_eval(p, &mut eval_env, pb)?;
+                run.finish_eval(p, &mut eval_env, pb)?;
             }
             let t = run.state.env_step;
             run.checkpoint(t)?;
             let why = signal.map_or("stop_after_env_steps", signals::name);
-            run.dir.write_status("interrupted", t, run.learner.updates(), json!({ "by": why }))?;
-            return Ok(Outcome::Interrupted { run_dir: run.dir.path.clone(), env_step: t, signal });
+            run.dir.write_status(
+                "interrupted",
+                t,
+                run.learner.updates(),
+                json!({ "by": why }),
+            )?;
+            return Ok(Outcome::Interrupted {
+                run_dir: run.dir.path.clone(),
+                env_step: t,
+                signal,
+            });
         }
 
         if !bc {
-            env_step(run, &cfg, &center, &half, max_ep, &absorbing, &mut act, &mut env_act, &mut next_obs)?;
+            env_step(run, &cfg, &mut scratch)?;
         } else {
             run.state.env_step += 1;
         }
@@ -388,7 +461,8 @@ fn run_loop<'s>(
         pb.set_position(t);
 
         let eval_due = t % cfg.eval_interval == 0 || t == cfg.max_env_steps;
-        let checkpoint_due = cfg.checkpoint_interval > 0 && t % cfg.checkpoint_interval == 0 || t == cfg.max_env_steps;
+        let checkpoint_due = cfg.checkpoint_interval > 0 && t % cfg.checkpoint_interval == 0
+            || t == cfg.max_env_steps;
         if eval_due {
             if let Some(p) = pending.take() {
                 last_return = run.finish_eval(p, &mut eval_env, pb)?;
@@ -412,71 +486,77 @@ fn run_loop<'s>(
         run.learner.updates(),
         json!({ "final_eval_return": last_return, "best_eval_return": best, "wall_s": run.wall_s() }),
     )?;
-    Ok(Outcome::Completed { run_dir: run.dir.path.clone(), final_return: last_return, best_return: best })
+    Ok(Outcome::Completed {
+        run_dir: run.dir.path.clone(),
+        final_return: last_return,
+        best_return: best,
+    })
+}
+
+/// Buffers reused by every env step (no allocation on the hot path).
+struct StepScratch {
+    max_ep: u64,
+    absorbing: Vec<f32>,
+    center: Vec<f64>,
+    half: Vec<f64>,
+    act: Vec<f32>,
+    env_act: Vec<f64>,
+    next_obs: Vec<f32>,
+    step: envs::Step,
 }
 
 /// One environment step: act, step, store the transition (and absorbing ones), handle the
 /// episode's end.
-#[allow(clippy::too_many_arguments)]
-fn env_step(
-    run: &mut Run,
-    cfg: &Config,
-    center: &[f64],
-    half: &[f64],
-    max_ep: u64,
-    absorbing: &[f32],
-    act: &mut [f32],
-    env_act: &mut [f64],
-    next_obs: &mut [f32],
-) -> Result<()> {
+fn env_step(run: &mut Run, cfg: &Config, x: &mut StepScratch) -> Result<()> {
     if run.state.env_step < cfg.random_steps {
-        for a in act.iter_mut() {
+        for a in x.act.iter_mut() {
             *a = run.rng.random_range(-1.0f32..=1.0);
         }
     } else {
-        run.learner.actor().mode(&run.state.obs, act);
-        for a in act.iter_mut() {
+        run.learner.actor().mode(&run.state.obs, &mut x.act);
+        for a in x.act.iter_mut() {
             let noise: f64 = run.rng.sample(StandardNormal);
             *a = (*a + (cfg.action_noise * noise) as f32).clamp(-1.0, 1.0);
         }
-        if act.iter().any(|a| !a.is_finite()) {
+        if x.act.iter().any(|a| !a.is_finite()) {
             return Err(run.diverged("the actor produced a non-finite action".into()));
         }
     }
-    policy::to_env_action(act, center, half, env_act);
-    let step = run.env.step(env_act).map_err(|source| TrainError::Env { env: cfg.env.clone(), source })?;
-    if step.obs.len() + 1 != next_obs.len() {
-        return Err(TrainError::Invalid {
-            key: "env",
-            message: format!("env returned a {}-dim observation, expected {}", step.obs.len(), next_obs.len() - 1),
-        });
-    }
+    policy::to_env_action(&x.act, &x.center, &x.half, &mut x.env_act);
+    run.env
+        .step_into(&x.env_act, &mut x.step)
+        .map_err(|source| TrainError::Env {
+            env: cfg.env.clone(),
+            source,
+        })?;
+    let step = &x.step;
     let s = &mut run.state;
-    s.env_warnings += step.warnings as u64;
+    s.env_warnings += u64::from(step.warnings);
     s.episode_return += step.reward;
     s.episode_step += 1;
     s.env_step += 1;
     if step.terminated {
-        next_obs.copy_from_slice(absorbing);
+        x.next_obs.copy_from_slice(&x.absorbing);
     } else {
-        encode_obs(&step.obs, &run.expert.normalizer, next_obs);
+        encode_obs(&step.obs, &run.expert.normalizer, &mut x.next_obs)?;
     }
-    run.replay.push(&s.obs, act, next_obs);
+    run.replay.push(&s.obs, &x.act, &x.next_obs);
     if step.terminated {
         // Reference: absorbing transitions only while the episode could still have run.
-        let n = (cfg.absorbing_per_episode as u64).min(max_ep.saturating_sub(s.episode_step)) as usize;
-        run.replay.push_absorbing(n, &mut run.rng, act);
+        let room = x.max_ep.saturating_sub(s.episode_step);
+        let n = (cfg.absorbing_per_episode as u64).min(room) as usize;
+        run.replay.push_absorbing(n, &mut run.rng, &mut x.act);
     }
-    if step.terminated || step.truncated || s.episode_step >= max_ep {
+    if step.terminated || step.truncated || s.episode_step >= x.max_ep {
         s.episodes += 1;
         s.train_return_sum += s.episode_return;
         s.train_episodes_in_interval += 1;
         s.episode_return = 0.0;
         s.episode_step = 0;
         let raw = run.env.reset(None);
-        encode_obs(&raw, &run.expert.normalizer, &mut s.obs);
+        encode_obs(&raw, &run.expert.normalizer, &mut s.obs)?;
     } else {
-        s.obs.copy_from_slice(next_obs);
+        s.obs.copy_from_slice(&x.next_obs);
     }
     Ok(())
 }
@@ -486,7 +566,12 @@ fn update(run: &mut Run, bc: bool, buffers: &mut BatchBuffers, opts: &TrainOptio
     if bc {
         buffers.mirror_expert_into_replay();
     } else {
-        run.replay.sample(&mut run.rng, &mut buffers.rb_s, &mut buffers.rb_a, &mut buffers.rb_s2);
+        run.replay.sample(
+            &mut run.rng,
+            &mut buffers.rb_s,
+            &mut buffers.rb_a,
+            &mut buffers.rb_s2,
+        );
     }
     if opts.inject_nan_at_update == Some(run.learner.updates()) {
         buffers.expert_s.iter_mut().for_each(|x| *x = f32::NAN);
@@ -584,6 +669,10 @@ pub fn eval_policy(
             ),
         });
     }
-    policy::evaluate(&pf.actor, env.as_mut(), &pf.normalizer(), episodes, seed)
-        .map_err(|e| TrainError::Policy { path: policy_path.to_path_buf(), message: e.to_string() })
+    policy::evaluate(&pf.actor, env.as_mut(), &pf.normalizer(), episodes, seed).map_err(|e| {
+        TrainError::Policy {
+            path: policy_path.to_path_buf(),
+            message: e.to_string(),
+        }
+    })
 }

@@ -1,0 +1,330 @@
+//! The trainer as a library: a registered pure-Rust env (`PointEnv`), exact resume,
+//! divergence, absorbing transitions, and the errors a user meets.
+
+use sparsedice_tests::{deterministic_rows, registry_with_point, scratch, write_point_demos};
+use std::path::{Path, PathBuf};
+use trainer::{Checkpoint, Config, Outcome, TrainError, TrainOptions, train};
+
+/// A tiny run of `algo` on the Point env: 300 env steps, 2 updates per step, hidden 16.
+fn point_config(dir: &Path, algo: &str) -> Config {
+    let demos = dir.join("point.npz");
+    if !demos.is_file() {
+        write_point_demos(&demos, 12);
+    }
+    let yaml = format!(
+        "env: Point\nalgo: {algo}\nseed: 3\ndemos: {}\nnum_trajectories: 8\n\
+         sampler: {{kind: periodic, t: 3, offset: random}}\n\
+         max_env_steps: 300\nupdates_per_step: 2\nrandom_steps: 60\nstart_training: 50\n\
+         batch_size: 16\neval_interval: 100\neval_episodes: 3\ncheckpoint_interval: 100\n\
+         learner: {{hidden: 16}}\n",
+        demos.display()
+    );
+    Config::from_yaml(&yaml, "point.yaml").unwrap()
+}
+
+fn opts(run_dir: &Path) -> TrainOptions {
+    TrainOptions {
+        run_dir: Some(run_dir.to_path_buf()),
+        ..TrainOptions::default()
+    }
+}
+
+fn learner_bytes(run_dir: &Path) -> (Vec<u8>, Vec<u8>, Checkpoint) {
+    let ck = Checkpoint::load(&run_dir.join("checkpoint.bin")).unwrap();
+    (
+        bincode::serialize(&ck.learner).unwrap(),
+        bincode::serialize(&ck.replay).unwrap(),
+        ck,
+    )
+}
+
+#[test]
+fn registered_env_trains_end_to_end() {
+    let dir = scratch("e2e");
+    let cfg = point_config(&dir, "sparsedice");
+    let run = dir.join("run");
+    let out = train(&cfg, &opts(&run), &registry_with_point()).unwrap();
+    let Outcome::Completed { final_return, .. } = out else {
+        panic!("{out:?}")
+    };
+    for f in [
+        "config.yaml",
+        "meta.json",
+        "metrics.csv",
+        "checkpoint.bin",
+        "policy.json",
+        "policy_best.json",
+        "status.json",
+    ] {
+        assert!(run.join(f).is_file(), "{f} missing");
+    }
+    let (header, rows) = trainer::metrics::read(&run.join("metrics.csv")).unwrap();
+    assert_eq!(header, trainer::metrics::COLUMNS);
+    let steps: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
+    assert_eq!(steps, ["0", "100", "200", "300"]);
+    let updates: Vec<&str> = rows.iter().map(|r| r[1].as_str()).collect();
+    // Updates start once 50 env steps are done: 2 per step from step 50.
+    assert_eq!(updates, ["0", "102", "302", "502"]);
+    assert!(rows[0][9].is_empty(), "no losses before training");
+    assert!(!rows[3][9].is_empty() && !rows[3][10].is_empty());
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["seed"], 3);
+    assert_eq!(meta["env_id"], "Point-v0");
+    assert_eq!(meta["demos_sha256"].as_str().unwrap().len(), 64);
+    assert!(meta["expert_examples"].as_u64().unwrap() > 0);
+    // The resolved config is complete and reloads.
+    let resolved = Config::load(&run.join("config.yaml")).unwrap();
+    assert_eq!(resolved.to_yaml().unwrap(), cfg.to_yaml().unwrap());
+    // The exported policy reproduces the last evaluation exactly (same seed, same episodes).
+    let r = trainer::eval_policy(
+        &run.join("policy.json"),
+        None,
+        3,
+        4,
+        &Default::default(),
+        &registry_with_point(),
+    )
+    .unwrap();
+    assert_eq!(r.summary().return_mean, final_return);
+    assert_eq!(rows[3][4], final_return.to_string());
+    // A complete run is not redone.
+    let again = train(&cfg, &opts(&run), &registry_with_point()).unwrap();
+    assert!(
+        matches!(again, Outcome::AlreadyComplete { .. }),
+        "{again:?}"
+    );
+}
+
+/// Uninterrupted vs. stopped (mid-interval and at a checkpoint boundary) and resumed twice:
+/// final parameters, optimiser state, replay buffer and every deterministic metrics field equal.
+fn resume_matches(algo: &str) {
+    let dir = scratch(&format!("resume-{algo}"));
+    let cfg = point_config(&dir, algo);
+    let reg = registry_with_point();
+    let whole = dir.join("whole");
+    train(&cfg, &opts(&whole), &reg).unwrap();
+
+    let parts = dir.join("parts");
+    for k in [137, 200] {
+        let o = TrainOptions {
+            stop_after_env_steps: Some(k),
+            ..opts(&parts)
+        };
+        let out = train(&cfg, &o, &reg).unwrap();
+        assert_eq!(
+            out,
+            Outcome::Interrupted {
+                run_dir: parts.clone(),
+                env_step: k,
+                signal: None
+            }
+        );
+        assert_eq!(
+            Checkpoint::load(&parts.join("checkpoint.bin"))
+                .unwrap()
+                .state
+                .env_step,
+            k
+        );
+    }
+    let out = train(&cfg, &opts(&parts), &reg).unwrap();
+    assert!(matches!(out, Outcome::Completed { .. }), "{out:?}");
+
+    let (la, ra, ca) = learner_bytes(&whole);
+    let (lb, rb, cb) = learner_bytes(&parts);
+    assert!(la == lb, "{algo}: learner state differs after resume");
+    assert!(ra == rb, "{algo}: replay buffer differs after resume");
+    assert_eq!(ca.state.env_step, cb.state.env_step);
+    assert_eq!(ca.state.obs, cb.state.obs);
+    assert_eq!(
+        deterministic_rows(&whole.join("metrics.csv")),
+        deterministic_rows(&parts.join("metrics.csv"))
+    );
+    assert_eq!(
+        std::fs::read_to_string(whole.join("policy.json"))
+            .unwrap()
+            .replace(&whole.display().to_string(), ""),
+        std::fs::read_to_string(parts.join("policy.json"))
+            .unwrap()
+            .replace(&parts.display().to_string(), ""),
+    );
+}
+
+#[test]
+fn resume_is_bit_exact_sparsedice() {
+    resume_matches("sparsedice");
+}
+
+#[test]
+fn resume_is_bit_exact_bc() {
+    resume_matches("bc");
+}
+
+#[test]
+fn nan_ends_the_run_and_keeps_the_last_good_checkpoint() {
+    let dir = scratch("nan");
+    let cfg = point_config(&dir, "valuedice");
+    let run = dir.join("run");
+    // Update 450 happens at env step ~250: after the checkpoint at step 200.
+    let o = TrainOptions {
+        inject_nan_at_update: Some(450),
+        ..opts(&run)
+    };
+    let err = train(&cfg, &o, &registry_with_point()).unwrap_err();
+    assert_eq!(err.exit_code(), trainer::exit_code::DIVERGED);
+    let TrainError::Diverged {
+        env_step,
+        last_checkpoint,
+        ..
+    } = &err
+    else {
+        panic!("{err}")
+    };
+    assert!((200..300).contains(env_step), "{err}");
+    assert!(last_checkpoint.contains("env step 200"), "{err}");
+    assert_eq!(
+        Checkpoint::load(&run.join("checkpoint.bin"))
+            .unwrap()
+            .state
+            .env_step,
+        200
+    );
+    let status: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("status.json")).unwrap()).unwrap();
+    assert_eq!(status["state"], "diverged");
+}
+
+#[test]
+fn online_terminations_add_absorbing_transitions() {
+    let dir = scratch("absorbing");
+    // All-random acting on the Point env leaves the board often enough to terminate.
+    let mut cfg = point_config(&dir, "valuedice");
+    cfg.random_steps = 300;
+    let run = dir.join("run");
+    train(&cfg, &opts(&run), &registry_with_point()).unwrap();
+    let ck = Checkpoint::load(&run.join("checkpoint.bin")).unwrap();
+    let rb = &ck.replay;
+    let absorbing = [0.0f32, 0.0, 1.0];
+    let mut terminal_rows = 0;
+    let (mut i, mut env_rows) = (0, 0);
+    while i < rb.len() {
+        let (s, _, s2) = rb.row(i);
+        assert_ne!(
+            s, absorbing,
+            "row {i}: absorbing->absorbing rows only follow a termination"
+        );
+        env_rows += 1;
+        i += 1;
+        if s2 == absorbing {
+            terminal_rows += 1;
+            let mut n = 0;
+            while i < rb.len() && rb.row(i).0 == absorbing {
+                assert_eq!(rb.row(i).2, absorbing);
+                assert!(rb.row(i).1.iter().all(|a| (-1.0..=1.0).contains(a)));
+                n += 1;
+                i += 1;
+            }
+            // 10 per termination, fewer only when the episode had fewer steps left.
+            assert!(n <= 10 && n > 0, "row {i}: {n} absorbing rows");
+        }
+    }
+    assert_eq!(
+        env_rows, 300,
+        "one row per env step plus the absorbing ones"
+    );
+    assert!(
+        terminal_rows > 0,
+        "the random walk should terminate at least once"
+    );
+    assert!(ck.state.episodes as usize >= terminal_rows);
+}
+
+#[test]
+fn resume_with_another_config_is_refused() {
+    let dir = scratch("mismatch");
+    let cfg = point_config(&dir, "sparsedice");
+    let run = dir.join("run");
+    let o = TrainOptions {
+        stop_after_env_steps: Some(120),
+        ..opts(&run)
+    };
+    train(&cfg, &o, &registry_with_point()).unwrap();
+    let mut other = point_config(&dir, "sparsedice");
+    other.action_noise = 0.2;
+    let e = train(&other, &opts(&run), &registry_with_point())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("action_noise") && e.contains("different config"),
+        "{e}"
+    );
+    // checkpoint_interval may change on resume.
+    let mut fine = point_config(&dir, "sparsedice");
+    fine.checkpoint_interval = 50;
+    assert!(train(&fine, &opts(&run), &registry_with_point()).is_ok());
+}
+
+#[test]
+fn user_errors_are_clear() {
+    let dir = scratch("errors");
+    let reg = registry_with_point();
+    // Demonstrations of the wrong dimension: Hopper's 11-dim file for the 2-dim Point env.
+    let mut cfg = point_config(&dir, "bc");
+    cfg.demos = Some(sparsedice_tests::datasets_dir().join("Hopper-v2.npz"));
+    let e = train(&cfg, &opts(&dir.join("a")), &reg)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("11") && e.contains('2') && e.contains("Hopper-v2.npz"),
+        "{e}"
+    );
+    // A missing file names itself and says how to get it.
+    cfg.demos = Some(PathBuf::from("/no/such/demos.npz"));
+    let e = train(&cfg, &opts(&dir.join("b")), &reg)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("/no/such/demos.npz") && e.contains("fetch-demos"),
+        "{e}"
+    );
+    // Unknown environments list the registered ones.
+    let mut cfg = point_config(&dir, "bc");
+    cfg.env = "Pong".into();
+    let e = train(&cfg, &opts(&dir.join("c")), &reg)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("Pong") && e.contains("Point") && e.contains("Hopper"),
+        "{e}"
+    );
+    // More trajectories than the file holds.
+    let mut cfg = point_config(&dir, "bc");
+    cfg.num_trajectories = 500;
+    let e = train(&cfg, &opts(&dir.join("d")), &reg)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("num_trajectories") && e.contains("500"), "{e}");
+    // A corrupted checkpoint is refused, not trusted.
+    let cfg = point_config(&dir, "bc");
+    let run = dir.join("e");
+    train(
+        &cfg,
+        &TrainOptions {
+            stop_after_env_steps: Some(10),
+            ..opts(&run)
+        },
+        &reg,
+    )
+    .unwrap();
+    let ck = run.join("checkpoint.bin");
+    let mut bytes = std::fs::read(&ck).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0xff;
+    std::fs::write(&ck, bytes).unwrap();
+    let e = train(&cfg, &opts(&run), &reg).unwrap_err().to_string();
+    assert!(
+        e.contains("checksum") && e.contains("checkpoint.bin"),
+        "{e}"
+    );
+}
