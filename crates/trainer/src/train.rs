@@ -460,8 +460,8 @@ fn run_loop<'s>(
         }
         pb.set_position(t);
 
-        let eval_due = t % cfg.eval_interval == 0 || t == cfg.max_env_steps;
-        let checkpoint_due = cfg.checkpoint_interval > 0 && t % cfg.checkpoint_interval == 0
+        let eval_due = t.is_multiple_of(cfg.eval_interval) || t == cfg.max_env_steps;
+        let checkpoint_due = cfg.checkpoint_interval > 0 && t.is_multiple_of(cfg.checkpoint_interval)
             || t == cfg.max_env_steps;
         if eval_due {
             if let Some(p) = pending.take() {

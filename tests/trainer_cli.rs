@@ -1,0 +1,289 @@
+//! The real `trainer` binary: a short SparseDice run per MuJoCo env (run directory and CSV
+//! checked), resume after `--stop-after-env-steps` and after SIGINT, exit codes, `trainer eval`.
+
+use sparsedice_tests::{datasets_dir, deterministic_rows, scratch, trainer_bin};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+/// A few hundred env steps with tiny networks: seconds per env.
+fn smoke_config(dir: &Path, env: &str, algo: &str, steps: u64) -> PathBuf {
+    let yaml = format!(
+        "env: {env}\nalgo: {algo}\nseed: 1\nnum_trajectories: 3\n\
+         sampler: {{kind: periodic, t: 20}}\nmax_env_steps: {steps}\nupdates_per_step: 2\n\
+         random_steps: 100\nstart_training: 100\nbatch_size: 32\neval_interval: 100\n\
+         eval_episodes: 2\ncheckpoint_interval: 100\nout_dir: {}\nlearner: {{hidden: 16}}\n",
+        dir.join("runs").display()
+    );
+    let path = dir.join(format!("{env}-{algo}.yaml"));
+    std::fs::write(&path, yaml).unwrap();
+    path
+}
+
+fn trainer(args: &[&str]) -> Output {
+    let mut cmd = Command::new(trainer_bin());
+    cmd.args(args).arg("--quiet");
+    cmd.output().unwrap()
+}
+
+fn demos_dir_arg() -> String {
+    datasets_dir().display().to_string()
+}
+
+fn code(o: &Output) -> i32 {
+    o.status.code().unwrap_or(-1)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn smoke(env: &str, obs_dim: u64) {
+    let dir = scratch(&format!("smoke-{env}"));
+    let cfg = smoke_config(&dir, env, "sparsedice", 300);
+    let t = Instant::now();
+    let o = trainer(&[
+        "train",
+        cfg.to_str().unwrap(),
+        "--demos-dir",
+        &demos_dir_arg(),
+    ]);
+    assert_eq!(code(&o), 0, "{env}: {}", stderr(&o));
+    let run = dir.join(format!("runs/{env}-sparsedice-s1"));
+    for f in [
+        "config.yaml",
+        "meta.json",
+        "metrics.csv",
+        "checkpoint.bin",
+        "policy.json",
+        "status.json",
+    ] {
+        assert!(
+            run.join(f).is_file(),
+            "{env}: {f} missing in {}",
+            run.display()
+        );
+    }
+    let (header, rows) = trainer::metrics::read(&run.join("metrics.csv")).unwrap();
+    assert_eq!(header, trainer::metrics::COLUMNS);
+    let steps: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
+    assert_eq!(steps, ["0", "100", "200", "300"], "{env}");
+    let last = &rows[3];
+    assert_eq!(last[1], "402", "{env}: 2 updates per step from step 100 (inclusive)");
+    for (i, col) in header.iter().enumerate() {
+        if col != "train_return_mean" {
+            assert!(
+                !last[i].is_empty(),
+                "{env}: column {col} empty in the last row"
+            );
+        }
+    }
+    let len: f64 = last[8].parse().unwrap();
+    assert!(
+        (1.0..=1000.0).contains(&len),
+        "{env}: eval_length_mean {len}"
+    );
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["obs_dim"], obs_dim, "{env}");
+    assert_eq!(meta["env_id"], format!("{env}-v4"));
+    assert_eq!(meta["demos_sha256"].as_str().unwrap().len(), 64);
+    // The exported policy rolls out through `trainer eval` and reproduces the last row.
+    let policy = run.join("policy.json");
+    let o = Command::new(trainer_bin())
+        .args([
+            "eval",
+            policy.to_str().unwrap(),
+            "--episodes",
+            "2",
+            "--seed",
+            "2",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        v["return_mean"].as_f64().unwrap().to_string(),
+        last[4],
+        "{env}"
+    );
+    eprintln!("{env}: smoke run took {:.1} s", t.elapsed().as_secs_f64());
+}
+
+#[test]
+fn smoke_hopper() {
+    smoke("Hopper", 11);
+}
+
+#[test]
+fn smoke_halfcheetah() {
+    smoke("HalfCheetah", 17);
+}
+
+#[test]
+fn smoke_walker2d() {
+    smoke("Walker2d", 17);
+}
+
+#[test]
+fn smoke_ant() {
+    smoke("Ant", 111);
+}
+
+#[test]
+fn cli_resume_after_stop_equals_uninterrupted() {
+    let dir = scratch("cli-resume");
+    let cfg = smoke_config(&dir, "Hopper", "valuedice", 300);
+    let c = cfg.to_str().unwrap();
+    let dd = demos_dir_arg();
+    let whole = dir.join("whole");
+    let parts = dir.join("parts");
+    let o = trainer(&[c, "--demos-dir", &dd, "--run-dir", whole.to_str().unwrap()]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let p = parts.to_str().unwrap();
+    let o = trainer(&[
+        c,
+        "--demos-dir",
+        &dd,
+        "--run-dir",
+        p,
+        "--stop-after-env-steps",
+        "150",
+    ]);
+    assert_eq!(code(&o), trainer::exit_code::INTERRUPTED, "{}", stderr(&o));
+    assert!(stderr(&o).contains("resume"), "{}", stderr(&o));
+    let o = trainer(&[c, "--demos-dir", &dd, "--run-dir", p]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    assert_eq!(
+        deterministic_rows(&whole.join("metrics.csv")),
+        deterministic_rows(&parts.join("metrics.csv"))
+    );
+    let a = trainer::Checkpoint::load(&whole.join("checkpoint.bin")).unwrap();
+    let b = trainer::Checkpoint::load(&parts.join("checkpoint.bin")).unwrap();
+    assert!(bincode::serialize(&a.learner).unwrap() == bincode::serialize(&b.learner).unwrap());
+    // Running the finished command again does nothing and succeeds.
+    let o = trainer(&[c, "--demos-dir", &dd, "--run-dir", p]);
+    assert_eq!(code(&o), 0);
+    assert!(stderr(&o).contains("already complete"), "{}", stderr(&o));
+}
+
+#[test]
+fn sigint_checkpoints_and_the_same_command_resumes() {
+    let dir = scratch("sigint");
+    let cfg = smoke_config(&dir, "Hopper", "sparsedice", 100_000);
+    let run = dir.join("run");
+    let args = [
+        cfg.to_str().unwrap(),
+        "--demos-dir",
+        &demos_dir_arg(),
+        "--run-dir",
+        run.to_str().unwrap(),
+        "--quiet",
+    ];
+    let mut child = Command::new(trainer_bin())
+        .args(args)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait for a couple of metrics rows, then interrupt.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while trainer::metrics::read(&run.join("metrics.csv")).map_or(0, |(_, r)| r.len()) < 3 {
+        assert!(Instant::now() < deadline, "no progress within 60 s");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // SAFETY: sending a signal to our own child process.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(trainer::exit_code::INTERRUPTED));
+    let ck = trainer::Checkpoint::load(&run.join("checkpoint.bin")).unwrap();
+    assert!(
+        ck.state.env_step >= 200,
+        "interrupted at {}",
+        ck.state.env_step
+    );
+    let status: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("status.json")).unwrap()).unwrap();
+    assert_eq!(status["state"], "interrupted");
+    assert_eq!(status["by"], "SIGINT");
+    // The same command resumes from the checkpoint (stopped again at once by the hook).
+    let mut resumed: Vec<&str> = args.to_vec();
+    let k = (ck.state.env_step + 1).to_string();
+    resumed.extend(["--stop-after-env-steps", &k]);
+    let o = Command::new(trainer_bin()).args(&resumed).output().unwrap();
+    assert_eq!(code(&o), trainer::exit_code::INTERRUPTED, "{}", stderr(&o));
+    let ck2 = trainer::Checkpoint::load(&run.join("checkpoint.bin")).unwrap();
+    assert_eq!(
+        ck2.state.env_step,
+        ck.state.env_step + 1,
+        "resumed, not restarted"
+    );
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["sessions"].as_array().unwrap().len(), 2);
+}
+
+#[test]
+fn exit_codes_and_messages() {
+    let dir = scratch("cli-errors");
+    let dd = demos_dir_arg();
+    // Unknown key: exit 1, message with the key, line and column.
+    let bad = dir.join("bad.yaml");
+    std::fs::write(&bad, "env: Hopper\nmax_env_stepz: 10\n").unwrap();
+    let o = trainer(&[bad.to_str().unwrap()]);
+    assert_eq!(code(&o), trainer::exit_code::ERROR);
+    let e = stderr(&o);
+    assert!(
+        e.contains("max_env_stepz") && e.contains("line 2") && e.contains("bad.yaml"),
+        "{e}"
+    );
+    // Malformed YAML.
+    std::fs::write(&bad, "env: [Hopper\n").unwrap();
+    let o = trainer(&[bad.to_str().unwrap()]);
+    assert_eq!(code(&o), trainer::exit_code::ERROR);
+    assert!(stderr(&o).contains("line"), "{}", stderr(&o));
+    // Missing config file.
+    let o = trainer(&["/no/such/config.yaml"]);
+    assert_eq!(code(&o), trainer::exit_code::ERROR);
+    assert!(
+        stderr(&o).contains("/no/such/config.yaml"),
+        "{}",
+        stderr(&o)
+    );
+    // Missing demos: the hint names fetch-demos.
+    let cfg = smoke_config(&dir, "Hopper", "bc", 200);
+    let o = trainer(&[cfg.to_str().unwrap(), "--demos-dir", "/no/such/dir"]);
+    assert_eq!(code(&o), trainer::exit_code::ERROR);
+    assert!(
+        stderr(&o).contains("fetch-demos") && stderr(&o).contains("/no/such/dir/Hopper-v2.npz"),
+        "{}",
+        stderr(&o)
+    );
+    // Wrong-dimension demos: Walker2d's file for Hopper.
+    let walker = datasets_dir().join("Walker2d-v2.npz");
+    let o = trainer(&[cfg.to_str().unwrap(), "--demos", walker.to_str().unwrap()]);
+    assert_eq!(code(&o), trainer::exit_code::ERROR);
+    assert!(
+        stderr(&o).contains("17") && stderr(&o).contains("11"),
+        "{}",
+        stderr(&o)
+    );
+    // Divergence: exit 3 with a diagnostic naming the step.
+    let o = trainer(&[
+        cfg.to_str().unwrap(),
+        "--demos-dir",
+        &dd,
+        "--inject-nan-at-update",
+        "50",
+    ]);
+    assert_eq!(code(&o), trainer::exit_code::DIVERGED, "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("diverged at env step"),
+        "{}",
+        stderr(&o)
+    );
+    // No arguments: usage error.
+    let o = Command::new(trainer_bin()).output().unwrap();
+    assert_eq!(code(&o), trainer::exit_code::USAGE);
+}
