@@ -1,0 +1,18 @@
+# Quick start: SparseDice on Hopper from 10 expert trajectories thinned to every 20th step
+# (about 500 examples), 1e4 env steps (about 45k updates). A few minutes on one core.
+#   cargo xtask fetch-demos --env Hopper
+#   cargo run -p trainer -- configs/quickstart.yaml
+# Writes runs/quickstart-s0/ (metrics.csv, policy.json, ...); rerunning resumes or, once
+# complete, does nothing.
+env: Hopper
+algo: sparsedice
+seed: 0
+num_trajectories: 10
+sampler: {kind: periodic, t: 20}
+max_env_steps: 1e4
+updates_per_step: 5
+random_steps: 2000
+start_training: 1000
+eval_interval: 1000
+eval_episodes: 10
+checkpoint_interval: 5000
