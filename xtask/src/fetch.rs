@@ -169,8 +169,16 @@ pub fn fetch(opts: &FetchOptions) -> Result<Vec<(String, Outcome)>, FetchError> 
     Ok(done)
 }
 
+/// HTTP(S) client. TLS goes through native-tls (the system OpenSSL: builds in seconds where
+/// rustls' default aws-lc backend compiles a C library for minutes) with the bundled webpki root
+/// certificates. ureq defaults to rustls and panics on https if that is not compiled in, so the
+/// provider is set explicitly.
 fn agent(connect_timeout: Duration) -> ureq::Agent {
+    let tls = ureq::tls::TlsConfig::builder()
+        .provider(ureq::tls::TlsProvider::NativeTls)
+        .build();
     ureq::Agent::config_builder()
+        .tls_config(tls)
         .timeout_connect(Some(connect_timeout))
         .timeout_recv_response(Some(Duration::from_secs(30)))
         .http_status_as_error(false)

@@ -66,3 +66,27 @@ fn directory_mirror_copies_with_validation() {
     assert!(e.contains("is not a valid Ant demonstration file"), "{e}");
     assert_eq!(listing(&opts.dest), ["Hopper-v2.npz", "manifest.json"]);
 }
+
+#[test]
+fn https_is_compiled_in() {
+    // a loopback port that accepts and hangs up: the TLS handshake fails with an error (ureq
+    // panics on https when its TLS provider is missing, so reaching an error proves it is there)
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    std::thread::spawn(move || {
+        for s in listener.incoming() {
+            drop(s);
+        }
+    });
+    let mut opts = FetchOptions::new(
+        Source::parse(&format!("https://127.0.0.1:{port}/")),
+        &scratch("tls"),
+    );
+    opts.envs = vec!["Hopper".into()];
+    let e = fetch(&opts).unwrap_err().to_string();
+    assert!(
+        e.contains(&format!("https://127.0.0.1:{port}/Hopper-v2.npz")),
+        "{e}"
+    );
+    assert!(listing(&opts.dest).is_empty());
+}

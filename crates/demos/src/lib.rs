@@ -18,6 +18,7 @@
 mod error;
 mod expert;
 pub mod manifest;
+mod npy;
 mod npz;
 mod sampler;
 mod trajectory;

@@ -233,27 +233,19 @@ fn read_array<R: Read + Seek>(
 }
 
 fn decode_npy(bytes: &[u8], flags: bool) -> Result<Array, String> {
-    let mut rest: &[u8] = bytes;
-    let header =
-        npyz::NpyHeader::from_reader(&mut rest).map_err(|e| format!("bad npy header: {e}"))?;
-    let (elem, little) = match header.dtype() {
-        npyz::DType::Plain(ts) => {
-            let s = ts.to_string();
-            let little = !s.starts_with('>');
-            match &s[1..] {
-                "f4" => (Elem::F4, little),
-                "f8" => (Elem::F8, little),
-                "b1" if flags => (Elem::Bool, true),
-                _ => return Err(format!("dtype {s} is not float32 or float64")),
-            }
-        }
-        other => return Err(format!("dtype {} is not float32 or float64", other.descr())),
+    let header = crate::npy::parse_header(bytes)?;
+    let rest = &bytes[header.data_offset..];
+    let little = !header.descr.starts_with('>');
+    let elem = match header.descr.get(1..) {
+        Some("f4") => Elem::F4,
+        Some("f8") => Elem::F8,
+        Some("b1") if flags => Elem::Bool,
+        _ => return Err(format!("dtype {} is not float32 or float64", header.descr)),
     };
-    let shape: Vec<usize> = header
-        .shape()
-        .iter()
-        .map(|&d| usize::try_from(d).map_err(|_| format!("dimension {d} is too large")))
-        .collect::<Result<_, _>>()?;
+    if !matches!(header.descr.chars().next(), Some('<' | '>' | '|' | '=')) {
+        return Err(format!("dtype {} is not float32 or float64", header.descr));
+    }
+    let shape = header.shape;
     let count = shape
         .iter()
         .try_fold(1usize, |acc, &d| acc.checked_mul(d))
@@ -303,7 +295,7 @@ fn decode_npy(bytes: &[u8], flags: bool) -> Result<Array, String> {
             .collect(),
         Elem::Bool => rest.iter().map(|&b| f64::from(b)).collect(),
     };
-    if header.order() == npyz::Order::Fortran && shape.len() == 2 {
+    if header.fortran && shape.len() == 2 {
         let (r, c) = (shape[0], shape[1]);
         let col_major = values;
         values = (0..r * c).map(|i| col_major[(i % c) * r + i / c]).collect();

@@ -5,7 +5,7 @@
 //! the generator is `Pcg64::new(seed as u128, stream)` (stream [`KEEP_STREAM`] for keeping steps,
 //! [`CHOOSE_STREAM`] for choosing trajectories), a uniform number is
 //! `u = (next_u64() >> 11) · 2⁻⁵³` ∈ [0, 1), and an integer below n is `next_u64() % n`,
-//! redrawn while `next_u64() ≥ 2⁶⁴ − (2⁶⁴ mod n)` (no modulo bias).
+//! redrawn while `next_u64() ≥ 2⁶⁴ − (2⁶⁴ mod n)` (no modulo bias; n = 1 draws nothing).
 
 use rand::Rng;
 use rand_pcg::Pcg64;
@@ -155,8 +155,11 @@ pub fn unit(rng: &mut Pcg64) -> f64 {
     (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
 
-/// Uniform integer in 0..n (n ≥ 1), without modulo bias.
+/// Uniform integer in 0..n, without modulo bias (0 for n ≤ 1, without drawing).
 pub fn below(rng: &mut Pcg64, n: usize) -> usize {
+    if n <= 1 {
+        return 0;
+    }
     let n = n as u64;
     let zone = u64::MAX - (u64::MAX % n + 1) % n; // largest multiple of n, minus 1
     loop {

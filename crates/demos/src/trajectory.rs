@@ -157,6 +157,7 @@ impl Trajectory {
     pub fn next_states(&self) -> &[f32] {
         &self.next_states
     }
+    /// Row t of `states`. Like slice indexing, panics if t ≥ len().
     pub fn state(&self, t: usize) -> &[f32] {
         &self.states[t * self.obs_dim..(t + 1) * self.obs_dim]
     }

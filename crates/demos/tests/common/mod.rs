@@ -162,3 +162,15 @@ pub fn small_set() -> (Vec<Trajectory>, EnvSpec) {
     ];
     (trajs, EnvSpec::new("Tiny", 5, 2, 4))
 }
+
+/// Writes an npz whose entries are given as raw bytes (for hand-broken `.npy` headers).
+pub fn write_entries(path: &std::path::Path, entries: &[(String, Vec<u8>)]) {
+    use std::io::Write;
+    let mut z = zip::ZipWriter::new(std::fs::File::create(path).unwrap());
+    for (name, bytes) in entries {
+        z.start_file(name.clone(), zip::write::SimpleFileOptions::default())
+            .unwrap();
+        z.write_all(bytes).unwrap();
+    }
+    z.finish().unwrap();
+}
