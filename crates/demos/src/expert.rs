@@ -237,6 +237,25 @@ impl Normalizer {
         })
     }
 
+    /// The reference's statistics: over every state of the given (dense) trajectories.
+    pub fn from_trajectories(trajs: &[Trajectory]) -> Result<Self, DemoError> {
+        let first = trajs
+            .first()
+            .ok_or_else(|| DemoError::Sampler("no trajectories for statistics".into()))?;
+        if let Some(i) = trajs.iter().position(|t| t.obs_dim() != first.obs_dim()) {
+            return Err(DemoError::Trajectory(format!(
+                "trajectory {i} has {}-dim states, trajectory 0 has {}",
+                trajs[i].obs_dim(),
+                first.obs_dim()
+            )));
+        }
+        let states: Vec<f32> = trajs
+            .iter()
+            .flat_map(|t| t.states().iter().copied())
+            .collect();
+        Self::from_states(&states, first.obs_dim())
+    }
+
     /// shift 0, scale 1.
     pub fn identity(obs_dim: usize) -> Self {
         Self {

@@ -25,7 +25,7 @@ mod trajectory;
 
 pub use error::DemoError;
 pub use expert::{ExpertArrays, ExpertSet, Normalizer};
-pub use npz::{read_npz, write_npz};
+pub use npz::{read_npz, read_npz_from, write_npz};
 pub use sampler::{
     CHOOSE_STREAM, KEEP_STREAM, Offset, Sampler, Selection, below, choose_indices,
     choose_trajectories, diversity, rng, select, subsample, unit,

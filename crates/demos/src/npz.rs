@@ -33,7 +33,16 @@ struct Array {
 /// Values are stored as f32 (the learner's precision); a float64 file is rounded once here.
 pub fn read_npz(path: &Path, spec: &EnvSpec) -> Result<Vec<Trajectory>, DemoError> {
     let file = File::open(path).map_err(|e| io_err(path, e))?;
-    let mut zip = zip::ZipArchive::new(BufReader::new(file)).map_err(|e| DemoError::Archive {
+    read_npz_from(BufReader::new(file), path, spec)
+}
+
+/// [`read_npz`] from any seekable reader (e.g. bytes in memory); `path` only names it in errors.
+pub fn read_npz_from<R: Read + Seek>(
+    reader: R,
+    path: &Path,
+    spec: &EnvSpec,
+) -> Result<Vec<Trajectory>, DemoError> {
+    let mut zip = zip::ZipArchive::new(reader).map_err(|e| DemoError::Archive {
         path: path.to_path_buf(),
         reason: e.to_string(),
     })?;

@@ -70,6 +70,32 @@ fn normalizer_uses_the_kept_examples_states() {
 }
 
 #[test]
+fn dense_statistics_match_the_dense_set() {
+    let all = read_npz(&dataset("Hopper"), &spec("Hopper")).unwrap();
+    let trajs = &all[..4];
+    let dense = subsample(trajs, &Sampler::Dense, 0)
+        .unwrap()
+        .normalizer()
+        .unwrap();
+    assert_eq!(Normalizer::from_trajectories(trajs).unwrap(), dense);
+    let sparse = subsample(
+        trajs,
+        &Sampler::Periodic {
+            t: 50,
+            offset: Offset::Fixed(0),
+        },
+        0,
+    )
+    .unwrap();
+    assert_ne!(
+        sparse.normalizer().unwrap(),
+        dense,
+        "sparse statistics differ from dense ones"
+    );
+    assert!(Normalizer::from_trajectories(&[]).is_err());
+}
+
+#[test]
 fn normalizer_rejects_empty_or_ragged_input() {
     assert!(Normalizer::from_states(&[], 3).is_err());
     assert!(Normalizer::from_states(&[1.0; 7], 3).is_err());

@@ -2,7 +2,7 @@
 //! panic and never different data.
 mod common;
 use common::*;
-use demos::{DemoError, EnvSpec, Trajectory, read_npz, write_npz};
+use demos::{DemoError, EnvSpec, Trajectory, read_npz, read_npz_from, write_npz};
 use std::path::Path;
 
 fn read(p: &Path, spec: &EnvSpec) -> Result<Vec<Trajectory>, String> {
@@ -17,10 +17,15 @@ fn every_truncation_of_a_small_file_is_an_error_naming_it() {
         let full = dir.join("full.npz");
         write_raw_npz(&full, &raw_arrays(&trajs), compressed);
         let bytes = std::fs::read(&full).unwrap();
+        // the file-based path once, then every prefix in memory (same code after the open)
         let cut = dir.join("cut.npz");
+        std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+        assert!(read(&cut, &spec).unwrap_err().contains("cut.npz"));
         for len in 0..bytes.len() {
-            std::fs::write(&cut, &bytes[..len]).unwrap();
-            let e = read(&cut, &spec).expect_err(&format!("truncated at {len} must fail"));
+            let r = read_npz_from(std::io::Cursor::new(&bytes[..len]), &cut, &spec);
+            let e = r
+                .expect_err(&format!("truncated at {len} must fail"))
+                .to_string();
             assert!(e.contains("cut.npz"), "{e}");
         }
     }
@@ -60,8 +65,7 @@ fn single_byte_flips_never_give_different_data() {
         for i in 0..bytes.len() {
             let mut b = bytes.clone();
             b[i] ^= 0x5a;
-            std::fs::write(&bad, &b).unwrap();
-            match read(&bad, &spec) {
+            match read_npz_from(std::io::Cursor::new(&b), &bad, &spec).map_err(|e| e.to_string()) {
                 Ok(back) => assert_eq!(back, trajs, "flip at {i} gave different data"),
                 Err(e) => {
                     errors += 1;
