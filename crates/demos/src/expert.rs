@@ -19,6 +19,8 @@ pub struct ExpertSet {
     origin: Vec<(usize, usize)>,
     /// Steps in the source trajectories (dense size).
     available: usize,
+    /// Number of source trajectories.
+    sources: usize,
 }
 
 impl ExpertSet {
@@ -45,6 +47,7 @@ impl ExpertSet {
             terminal: Vec::with_capacity(n),
             origin: Vec::with_capacity(n),
             available: trajs.iter().map(Trajectory::len).sum(),
+            sources: trajs.len(),
         };
         for (i, (t, steps)) in trajs.iter().zip(&sel.steps).enumerate() {
             if t.obs_dim() != s || t.act_dim() != a {
@@ -78,6 +81,21 @@ impl ExpertSet {
     pub fn is_empty(&self) -> bool {
         self.origin.is_empty()
     }
+    /// One line for logs: "kept 500 of 10000 examples (5.00%) from 10 of 10 trajectories, 0 terminal".
+    pub fn summary(&self) -> String {
+        let mut from: Vec<usize> = self.origin.iter().map(|o| o.0).collect();
+        from.dedup();
+        format!(
+            "kept {} of {} examples ({:.2}%) from {} of {} trajectories, {} terminal",
+            self.len(),
+            self.available,
+            100.0 * self.len() as f64 / self.available.max(1) as f64,
+            from.len(),
+            self.sources,
+            self.terminal.iter().filter(|&&t| t).count()
+        )
+    }
+
     /// Number of steps in the source trajectories.
     pub fn available(&self) -> usize {
         self.available

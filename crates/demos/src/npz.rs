@@ -22,10 +22,13 @@ enum Elem {
     Bool,
 }
 
-/// One decoded array: shape and values (as f64, exact for f32 and bool).
+/// One decoded array: shape and values rounded to f32 (exact for float32 and bool files).
 struct Array {
     shape: Vec<usize>,
-    values: Vec<f64>,
+    values: Vec<f32>,
+    /// First value that is not finite once in f32, with its value as stored (a float64 file
+    /// may hold numbers beyond f32's range).
+    first_bad: Option<(usize, f64)>,
 }
 
 /// Reads a ValueDICE npz and splits it into trajectories, checking every array against `spec`.
@@ -279,37 +282,56 @@ fn decode_npy(bytes: &[u8], flags: bool) -> Result<Array, String> {
             rest.len()
         ));
     }
-    let mut values: Vec<f64> = match elem {
+    let mut first_bad = None;
+    let mut values: Vec<f32> = match elem {
         Elem::F4 => rest
             .chunks_exact(4)
             .map(|c| {
                 let b = [c[0], c[1], c[2], c[3]];
-                f64::from(if little {
+                if little {
                     f32::from_le_bytes(b)
                 } else {
                     f32::from_be_bytes(b)
-                })
+                }
             })
             .collect(),
         Elem::F8 => rest
             .chunks_exact(8)
-            .map(|c| {
+            .enumerate()
+            .map(|(i, c)| {
                 let b = [c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]];
-                if little {
+                let x = if little {
                     f64::from_le_bytes(b)
                 } else {
                     f64::from_be_bytes(b)
+                };
+                let y = x as f32;
+                if !y.is_finite() && first_bad.is_none() {
+                    first_bad = Some((i, x));
                 }
+                y
             })
             .collect(),
-        Elem::Bool => rest.iter().map(|&b| f64::from(b)).collect(),
+        Elem::Bool => rest.iter().map(|&b| f32::from(b)).collect(),
     };
+    if first_bad.is_none() {
+        first_bad = values
+            .iter()
+            .position(|x| !x.is_finite())
+            .map(|i| (i, f64::from(values[i])));
+    }
     if header.fortran && shape.len() == 2 {
         let (r, c) = (shape[0], shape[1]);
         let col_major = values;
         values = (0..r * c).map(|i| col_major[(i % c) * r + i / c]).collect();
+        // report the position in row-major terms
+        first_bad = first_bad.map(|(i, v)| ((i % r) * c + i / r, v));
     }
-    Ok(Array { shape, values })
+    Ok(Array {
+        shape,
+        values,
+        first_bad,
+    })
 }
 
 /// Checks a [N, d] float array (N ≥ 1, d == expected, every value finite as f32); returns N.
@@ -340,13 +362,13 @@ fn check_matrix(
     if n == 0 {
         return Err(bad(path, name, "has no rows".into()));
     }
-    if let Some(i) = arr.values.iter().position(|&x| !(x as f32).is_finite()) {
+    if let Some((i, value)) = arr.first_bad {
         return Err(DemoError::NonFinite {
             path: path.to_path_buf(),
             array: name.to_string(),
             row: i / d,
             col: i % d,
-            value: arr.values[i],
+            value,
         });
     }
     Ok(n)
@@ -397,7 +419,7 @@ fn split(
     };
     let rows = |arr: &Array, a: usize, b: usize| -> Vec<f32> {
         let d = arr.shape[1];
-        arr.values[a * d..b * d].iter().map(|&x| x as f32).collect()
+        arr.values[a * d..b * d].to_vec()
     };
     let mut trajs = Vec::new();
     let mut start = 0;

@@ -35,6 +35,10 @@ fn normalizer_uses_the_kept_examples_states() {
     .unwrap();
     assert_eq!(set.len(), 500);
     assert_eq!(set.available(), 10_000);
+    assert_eq!(
+        set.summary(),
+        "kept 500 of 10000 examples (5.00%) from 10 of 10 trajectories, 0 terminal"
+    );
     let norm = set.normalizer().unwrap();
     // the kept states, gathered independently from the trajectories
     let kept: Vec<f32> = trajs
@@ -117,6 +121,10 @@ fn kept_terminal_steps_get_absorbing_transitions() {
     assert_eq!(set.len(), 1185);
     assert_eq!(set.terminal().iter().filter(|&&t| t).count(), 1);
     assert!(set.terminal()[184]);
+    assert_eq!(
+        set.summary(),
+        "kept 1185 of 1185 examples (100.00%) from 2 of 2 trajectories, 1 terminal"
+    );
     let norm = set.normalizer().unwrap();
     let a = set.to_training(&norm).unwrap();
     let (w, act) = (112, 8);

@@ -181,6 +181,19 @@ fn non_finite_values_are_located() {
         e.contains("array `next_states` has a non-finite value (NaN) at row 7, column 3"),
         "{e}"
     );
+    // in a Fortran-order array the position is still reported as (row, column)
+    let e = err_of(|a| {
+        let (n, d) = (11, 5);
+        let mut vals: Vec<f32> = (0..n * d).map(|i| i as f32).collect();
+        vals[7 * d + 3] = f32::INFINITY;
+        let col_major: Vec<f32> = (0..n * d).map(|i| vals[(i % n) * d + i / n]).collect();
+        a[0] = RawArray::f4("states", vec![n, d], &col_major);
+        a[0].fortran = true;
+    });
+    assert!(
+        e.contains("array `states` has a non-finite value (inf) at row 7, column 3"),
+        "{e}"
+    );
     // a float64 value too large for f32 is as bad as an infinity
     let e = err_of(|a| {
         let mut vals = vec![0.5f64; 22];
