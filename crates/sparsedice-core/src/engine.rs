@@ -7,9 +7,11 @@
 
 use crate::nn::Mlp;
 use crate::plan::{Coefs, Plan, Sample, Terms};
+use crate::prof::Prof;
 use crate::real::Real;
 use crate::shard::{Globals, Inputs, Nets, Shard};
 use crate::{sparsedice, valuedice};
+use std::time::Instant;
 
 #[derive(Clone, Debug)]
 pub struct Engine<T> {
@@ -24,6 +26,8 @@ pub struct Engine<T> {
     gbc: Vec<T>,
     gsi: Vec<T>,
     pub globals: Globals<T>,
+    /// Serial phases (reductions, summing the shards' gradients).
+    pub prof: Prof,
 }
 
 fn run_all<T: Real, F: Fn(usize, &mut Shard<T>) -> T + Sync>(
@@ -70,6 +74,7 @@ impl<T: Real> Engine<T> {
             batch,
             shards,
             globals: Globals::default(),
+            prof: Prof::default(),
         }
     }
 
@@ -80,8 +85,11 @@ impl<T: Real> Engine<T> {
             sh.forward(plan, nets, inp);
             T::lit(0.0)
         });
+        let mut clock = Instant::now();
         self.gather();
-        self.values(inp)
+        let t = self.values(inp);
+        self.prof.lap(5, &mut clock);
+        t
     }
 
     fn gather(&mut self) {
@@ -194,6 +202,7 @@ impl<T: Real> Engine<T> {
             sh.backward(plan, nets, inp, &gl, co, i == last)
         });
         terms.orth_reg = orth[last].to_f64();
+        let mut clock = Instant::now();
         g_nu.data.copy_from_slice(&self.shards[0].g_nu.data);
         g_pi.data.copy_from_slice(&self.shards[0].g_pi.data);
         for sh in &self.shards[1..] {
@@ -204,6 +213,7 @@ impl<T: Real> Engine<T> {
                 *o += x;
             }
         }
+        self.prof.lap(11, &mut clock);
         let sd = |k: usize| terms.sd[k].unwrap_or(0.0);
         terms.nu_loss = co.nu_nonlinear * terms.dice_nonlinear
             + co.nu_linear * terms.dice_linear
@@ -215,5 +225,18 @@ impl<T: Real> Engine<T> {
             + co.pi_rb_expert * sd(2)
             + co.pi_bc * sd(5)
             + co.pi_self * sd(6);
+    }
+}
+
+impl<T> Engine<T> {
+    /// Seconds per phase: shard 0's parallel phases plus the serial ones.
+    pub fn profile(&self) -> Prof {
+        let mut p = self.prof.clone();
+        if let Some(sh) = self.shards.first() {
+            for (o, x) in p.secs.iter_mut().zip(sh.prof.secs) {
+                *o += x;
+            }
+        }
+        p
     }
 }

@@ -15,7 +15,9 @@ use crate::error::CoreError;
 use crate::nn::Mlp;
 use crate::optim::{Adam, polyak};
 use crate::plan::{Coefs, Plan, SAMPLES, SD_TERM_NAMES, Terms};
+use crate::prof::Prof;
 use crate::shard::{Inputs, Nets};
+use std::time::Instant;
 
 /// One training batch: `B` rows each; `S` = observation width (absorbing flag included).
 #[derive(Clone, Copy, Debug)]
@@ -83,6 +85,7 @@ struct Work {
     g_nu: Mlp<f32>,
     g_pi: Mlp<f32>,
     scratch: Vec<f32>,
+    prof: Prof,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -114,6 +117,12 @@ impl Learner {
         seed: u64,
     ) -> Result<Self, CoreError> {
         hp.validate()?;
+        if hp.batch_norm != crate::config::BatchNorm::None {
+            return Err(CoreError::Config {
+                field: "batch_norm",
+                why: "batch normalisation is not implemented yet".into(),
+            });
+        }
         if obs_dim == 0 || act_dim == 0 {
             return Err(CoreError::Config {
                 field: "obs_dim/act_dim",
@@ -183,6 +192,20 @@ impl Learner {
         }
         self.hp.threads = threads;
         Ok(())
+    }
+
+    /// Seconds spent per phase since the work buffers were built (see [`crate::prof::PHASES`]).
+    pub fn profile(&self) -> Prof {
+        let Some(w) = self.work.as_deref() else {
+            return Prof::default();
+        };
+        let mut p = w.prof.clone();
+        if let Some(e) = &w.engine {
+            for (o, x) in p.secs.iter_mut().zip(e.profile().secs) {
+                *o += x;
+            }
+        }
+        p
     }
 
     fn plan(&self) -> Plan {
@@ -268,6 +291,7 @@ impl Learner {
                 g_nu: Mlp::zeros(self.nu.dims, false),
                 g_pi: Mlp::zeros(self.pi.net.dims, true),
                 scratch: Vec::new(),
+                prof: Prof::default(),
             }));
         }
         self.work.as_deref_mut().expect("just built")
@@ -290,22 +314,24 @@ impl Learner {
                 return Err(e);
             }
         };
-        let work = self.work.as_deref().expect("built by compute");
+        let mut clock = Instant::now();
+        let work = self.work.as_deref_mut().expect("built by compute");
         if self.algo != Algo::Bc {
             self.nu_opt.step(&mut self.nu.data, &work.g_nu.data);
         }
         self.pi_opt.step(&mut self.pi.net.data, &work.g_pi.data);
         self.updates = step;
+        if self.algo == Algo::SparseDice {
+            polyak(&mut self.tgt_nu.data, &self.nu.data, self.hp.tau);
+            polyak(&mut self.tgt_pi.net.data, &self.pi.net.data, self.hp.tau);
+        }
+        work.prof.lap(11, &mut clock);
         check_finite(&self.nu.data, step, |i| {
             format!("parameter nu.{}", self.nu.tensor_name(i))
         })?;
         check_finite(&self.pi.net.data, step, |i| {
             format!("parameter pi.{}", self.pi.net.tensor_name(i))
         })?;
-        if self.algo == Algo::SparseDice {
-            polyak(&mut self.tgt_nu.data, &self.nu.data, self.hp.tau);
-            polyak(&mut self.tgt_pi.net.data, &self.pi.net.data, self.hp.tau);
-        }
         Ok(stats)
     }
 
@@ -366,6 +392,7 @@ impl Learner {
         };
         let out = (|| {
             let w = &mut *work;
+            let mut clock = Instant::now();
             let engine = w.engine.as_mut().expect("dice work");
             let plan = &engine.plan;
             // Noise, in a fixed order: ε per actor block, π_t's ε, a″, ã (uniform mode), u.
@@ -408,6 +435,7 @@ impl Learner {
                 eps: std::array::from_fn(|k| &w.eps[SAMPLES[k] as usize][..]),
                 eps_tgt: &w.eps_tgt,
             };
+            w.prof.lap(0, &mut clock);
             let nets = Nets {
                 nu: &self.nu,
                 pi: &self.pi,

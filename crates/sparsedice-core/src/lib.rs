@@ -20,6 +20,7 @@ pub mod nn;
 pub mod npz;
 pub mod optim;
 pub mod plan;
+pub mod prof;
 pub mod real;
 pub mod shard;
 pub mod sparsedice;

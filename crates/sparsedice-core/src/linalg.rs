@@ -48,6 +48,7 @@ pub fn gemm<T: Real>(dst: &mut [T], a: Op<'_, T>, b: Op<'_, T>, add: bool) {
     let b = b.view();
     let (m, n) = (a.nrows(), b.ncols());
     debug_assert_eq!(a.ncols(), b.nrows());
+    crate::prof::count_flops(2 * (m * n * a.ncols()) as u64);
     let d = MatMut::from_row_major_slice_mut(&mut dst[..m * n], m, n);
     let accum = if add { Accum::Add } else { Accum::Replace };
     faer::linalg::matmul::matmul(d, accum, a, b, T::lit(1.0), Par::Seq);

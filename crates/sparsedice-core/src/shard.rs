@@ -24,8 +24,10 @@ use crate::actor::{Actor, ActorCache, relu_mask};
 use crate::linalg::{self, gemm};
 use crate::nn::Mlp;
 use crate::plan::{Coefs, Plan, Sample, Src};
+use crate::prof::Prof;
 use crate::real::{Real, sigmoid};
 use crate::{sparsedice, valuedice};
+use std::time::Instant;
 
 /// Rows `r0..r0 + b` of a global `[B, w]` array.
 fn rows_of<T>(m: &[T], r0: usize, b: usize, w: usize) -> &[T] {
@@ -120,6 +122,7 @@ pub struct Shard<T> {
     pub g_nu: Mlp<T>,
     pub g_pi: Mlp<T>,
     pub orth_scratch: Vec<T>,
+    pub prof: Prof,
 }
 
 impl<T: Real> Shard<T> {
@@ -159,6 +162,7 @@ impl<T: Real> Shard<T> {
             g_nu: Mlp::zeros([d, h, h, 1], false),
             g_pi: Mlp::zeros([s, h, h, 2 * a], true),
             orth_scratch: Vec::new(),
+            prof: Prof::default(),
         }
     }
 
@@ -174,6 +178,7 @@ impl<T: Real> Shard<T> {
 
     pub fn forward(&mut self, plan: &Plan, nets: &Nets<'_, T>, inp: &Inputs<'_, T>) {
         let (s, a, h, d, b) = (plan.obs, plan.act, plan.hidden, plan.d(), self.b);
+        let mut clock = Instant::now();
         // 1. actor samples, one stacked pass
         for (k, &smp) in plan.pi_blocks.iter().enumerate() {
             let st = rows_of(inp.states(smp.states()), self.r0, self.b, s);
@@ -189,6 +194,7 @@ impl<T: Real> Shard<T> {
             self.tpi.eps.copy_from_slice(e);
             self.tpi.forward(nets.tgt_pi);
         }
+        self.prof.lap(1, &mut clock);
         // 2. ν inputs [state | action], block by block
         let nb = &plan.nu;
         let pa = |smp: Sample| plan.block_of[smp as usize].map(|k| k * b * a).unwrap_or(0);
@@ -265,6 +271,7 @@ impl<T: Real> Shard<T> {
                 self.c[i] = T::lit(1.0);
             }
         }
+        self.prof.lap(2, &mut clock);
         // 4. unit backward: δ2, δ1, and q = ∂f/∂x where it is needed
         let w2 = nets.nu.w(2);
         let zero = T::lit(0.0);
@@ -310,6 +317,7 @@ impl<T: Real> Shard<T> {
                 plan.gp_eps,
             );
         }
+        self.prof.lap(3, &mut clock);
         // 5. target ν (forward only)
         let tb = &plan.tgt;
         if tb.count > 0 {
@@ -331,6 +339,7 @@ impl<T: Real> Shard<T> {
                 }
             }
         }
+        self.prof.lap(4, &mut clock);
     }
 
     /// Phase 2: upstreams and this shard's partial gradients (`g_nu`, `g_pi`). Returns the
@@ -349,6 +358,7 @@ impl<T: Real> Shard<T> {
         let n = nb.count * b;
         let bt = gl.b_total;
         let zero = T::lit(0.0);
+        let mut clock = Instant::now();
         self.g_nu.data.fill(zero);
         self.g_pi.data.fill(zero);
         self.up_nu.fill(zero);
@@ -444,6 +454,7 @@ impl<T: Real> Shard<T> {
             );
         }
 
+        self.prof.lap(6, &mut clock);
         // 2. π: action upstreams, then the actor's backward
         let mut orth = zero;
         if co.any_pi() {
@@ -485,6 +496,7 @@ impl<T: Real> Shard<T> {
             }
             self.pi.backward(nets.pi, &mut self.g_pi);
         }
+        self.prof.lap(7, &mut clock);
         if do_orth {
             orth = crate::optim::orth_reg(
                 &nets.pi.net,
@@ -494,6 +506,7 @@ impl<T: Real> Shard<T> {
             );
         }
 
+        self.prof.lap(8, &mut clock);
         // 3. ν: GP rows' second-order pass, then one GEMM per kernel over all rows
         let gp0 = nb.gp * b;
         for i in 0..gp0 {
@@ -535,6 +548,7 @@ impl<T: Real> Shard<T> {
         } else {
             self.uf[gp0..n].fill(zero);
         }
+        self.prof.lap(9, &mut clock);
         {
             let o = self.g_nu.offsets();
             let (gw, rest) = self.g_nu.data.split_at_mut(o[4]);
@@ -603,6 +617,7 @@ impl<T: Real> Shard<T> {
             linalg::n(&self.d1, n, h),
             true,
         );
+        self.prof.lap(10, &mut clock);
         orth
     }
 }

@@ -1,0 +1,345 @@
+//! Central finite differences (f64, h = 1e-6) of EVERY term's gradient, both networks, at odd
+//! sizes, for ValueDICE, SparseDice with and without the sigmoid, shared samples, and BC.
+//! The f64 instantiation runs the same generic code as the f32 learner.
+//!
+//! `dice_nonlinear`'s gradient (softmax weights held constant) is that of `log Σ p e^d`, so
+//! that is the function differentiated numerically for it (and for `dice_loss`, `total`).
+
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use rand_pcg::Pcg64;
+use sparsedice_core::actor::{Actor, ActorCache};
+use sparsedice_core::bc::bc_loss_grad;
+use sparsedice_core::case::term_coefs;
+use sparsedice_core::engine::Engine;
+use sparsedice_core::nn::Mlp;
+use sparsedice_core::optim::orth_reg;
+use sparsedice_core::plan::{Plan, SD_TERM_NAMES, Terms};
+use sparsedice_core::shard::{Inputs, Nets};
+
+const S: usize = 5;
+const A: usize = 2;
+const H: usize = 7;
+const B: usize = 5;
+const GP_W: f64 = 10.0;
+const ORTH_W: f64 = 1e-4;
+
+struct World {
+    nu: Mlp<f64>,
+    pi: Actor<f64>,
+    tgt_nu: Mlp<f64>,
+    tgt_pi: Actor<f64>,
+    data: Vec<Vec<f64>>,
+}
+
+fn normal(rng: &mut Pcg64, n: usize, scale: f64) -> Vec<f64> {
+    (0..n)
+        .map(|_| scale * rng.sample::<f64, _>(StandardNormal))
+        .collect()
+}
+
+fn world(seed: u64) -> World {
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let mut nu = Mlp::<f64>::orthogonal([S + A, H, H, 1], false, &mut rng);
+    let mut pinet = Mlp::<f64>::orthogonal([S, H, H, 2 * A], true, &mut rng);
+    // Nonzero biases and a larger ν output so every path carries signal.
+    for x in &mut nu.data {
+        *x += 0.1 * rng.sample::<f64, _>(StandardNormal);
+    }
+    for x in &mut pinet.data {
+        *x += 0.1 * rng.sample::<f64, _>(StandardNormal);
+    }
+    let pi = Actor {
+        net: pinet,
+        act_dim: A,
+        log_std_min: -5.0,
+        log_std_max: 2.0,
+    };
+    let mut tgt_nu = nu.clone();
+    let mut tgt_pi = pi.clone();
+    for x in tgt_nu.data.iter_mut().chain(tgt_pi.net.data.iter_mut()) {
+        *x += 0.05 * rng.sample::<f64, _>(StandardNormal);
+    }
+    let mut data = Vec::new();
+    for _ in 0..4 {
+        data.push(normal(&mut rng, B * S, 1.0)); // expert_s, expert_s2, rb_s, rb_s2
+    }
+    data.push(
+        normal(&mut rng, B * A, 1.0)
+            .into_iter()
+            .map(f64::tanh)
+            .collect(),
+    ); // expert_a
+    for _ in 0..3 {
+        data.push((0..B * A).map(|_| rng.random_range(-1.0..1.0)).collect()); // rb_a, contrast, uniform
+    }
+    for _ in 0..8 {
+        data.push(normal(&mut rng, B * A, 1.0)); // eps × 7, eps_tgt
+    }
+    data.push((0..B).map(|_| rng.random::<f64>()).collect()); // gp_u
+    World {
+        nu,
+        pi,
+        tgt_nu,
+        tgt_pi,
+        data,
+    }
+}
+
+fn inputs(w: &World) -> Inputs<'_, f64> {
+    let d = &w.data;
+    Inputs {
+        expert_s: &d[0],
+        expert_s2: &d[1],
+        rb_s: &d[2],
+        rb_s2: &d[3],
+        expert_a: &d[4],
+        rb_a: &d[5],
+        contrast_a: &d[6],
+        uniform_a: &d[7],
+        eps: std::array::from_fn(|k| &d[8 + k][..]),
+        eps_tgt: &d[15],
+        gp_u: &d[16],
+    }
+}
+
+/// Every term's value at the world's parameters (dice_nonlinear as log Σ p e^d).
+fn values(w: &World, plan: &Plan) -> Vec<(String, f64)> {
+    let mut e = Engine::<f64>::new(plan.clone(), B, 1);
+    let nets = Nets {
+        nu: &w.nu,
+        pi: &w.pi,
+        tgt_nu: &w.tgt_nu,
+        tgt_pi: &w.tgt_pi,
+    };
+    let t: Terms = e.forward(&nets, &inputs(w));
+    let lse = e.globals.dice.max + e.globals.dice.z.ln();
+    let mut scratch = Vec::new();
+    let mut g = Mlp::zeros(w.pi.net.dims, true);
+    let orth = orth_reg(&w.pi.net, &mut g, 0.0, &mut scratch);
+    let sd = |k: usize| t.sd[k].unwrap_or(0.0);
+    let mut v = vec![
+        ("dice_nonlinear".to_string(), lse),
+        ("dice_linear".to_string(), t.dice_linear),
+        ("dice_loss".to_string(), lse - t.dice_linear),
+        ("grad_penalty".to_string(), t.grad_penalty),
+        ("orth_reg".to_string(), orth),
+    ];
+    for k in 0..7 {
+        if let Some(x) = t.sd[k] {
+            v.push((SD_TERM_NAMES[k].to_string(), x));
+        }
+    }
+    let wt = plan.w;
+    v.push((
+        "nu_total".into(),
+        lse - t.dice_linear + GP_W * t.grad_penalty + (0..5).map(|k| wt[k] * sd(k)).sum::<f64>(),
+    ));
+    v.push((
+        "pi_total".into(),
+        -(lse - t.dice_linear) + ORTH_W * orth + wt[2] * sd(2) + wt[5] * sd(5) + wt[6] * sd(6),
+    ));
+    v
+}
+
+fn check_config(name: &str, plan: Plan, seed: u64) {
+    let mut w = world(seed);
+    // analytic gradients, one coefficient set at a time
+    let mut e = Engine::<f64>::new(plan.clone(), B, 1);
+    let mut analytic: Vec<(String, Mlp<f64>)> = Vec::new();
+    {
+        let nets = Nets {
+            nu: &w.nu,
+            pi: &w.pi,
+            tgt_nu: &w.tgt_nu,
+            tgt_pi: &w.tgt_pi,
+        };
+        let inp = inputs(&w);
+        let mut terms = e.forward(&nets, &inp);
+        for (key, co) in term_coefs(&plan, GP_W, ORTH_W) {
+            let mut gn = Mlp::zeros(w.nu.dims, false);
+            let mut gp = Mlp::zeros(w.pi.net.dims, true);
+            e.backward(&nets, &inp, &co, &mut terms, &mut gn, &mut gp);
+            let (net, term) = key
+                .split_once('/')
+                .map(|(a, b)| (a.to_string(), b.to_string()))
+                .expect("key");
+            let term = if term == "total" {
+                format!("{}_total", &net[5..])
+            } else {
+                term
+            };
+            analytic.push((
+                format!("{net}/{term}"),
+                if net == "grad_nu" { gn } else { gp },
+            ));
+        }
+    }
+    let names: Vec<String> = values(&w, &plan).into_iter().map(|(k, _)| k).collect();
+    let h = 1e-6;
+    let mut checked = 0;
+    for net in ["grad_nu", "grad_pi"] {
+        let n_params = if net == "grad_nu" {
+            w.nu.data.len()
+        } else {
+            w.pi.net.data.len()
+        };
+        let mut fd: Vec<Vec<f64>> = vec![vec![0.0; n_params]; names.len()];
+        for i in 0..n_params {
+            fn p<'a>(w: &'a mut World, net: &str, i: usize) -> &'a mut f64 {
+                if net == "grad_nu" {
+                    &mut w.nu.data[i]
+                } else {
+                    &mut w.pi.net.data[i]
+                }
+            }
+            let x0 = *p(&mut w, net, i);
+            *p(&mut w, net, i) = x0 + h;
+            let plus = values(&w, &plan);
+            *p(&mut w, net, i) = x0 - h;
+            let minus = values(&w, &plan);
+            *p(&mut w, net, i) = x0;
+            for (t, (a, b)) in plus.iter().zip(&minus).enumerate() {
+                fd[t][i] = (a.1 - b.1) / (2.0 * h);
+            }
+        }
+        for (key, g) in analytic.iter().filter(|(k, _)| k.starts_with(net)) {
+            let term = &key[net.len() + 1..];
+            let t = names
+                .iter()
+                .position(|n| n == term)
+                .unwrap_or_else(|| panic!("{name}: no value for {key}"));
+            let scale = fd[t].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            let err = fd[t]
+                .iter()
+                .zip(&g.data)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            assert!(
+                err <= 1e-6 * scale.max(1e-3),
+                "{name}: {key}: max |analytic − FD| = {err:.3e} (max |FD| = {scale:.3e})"
+            );
+            checked += 1;
+        }
+    }
+    // Sanity: the check is not vacuous.
+    assert!(checked >= 10, "{name}: only {checked} gradients checked");
+    eprintln!("{name}: {checked} gradients match central differences");
+}
+
+fn plan(sigmoid: bool, w: [f64; 7], share: bool) -> Plan {
+    Plan::new(S, A, H, sigmoid, 0.99, 0.1, w, share)
+}
+
+const SD_W: [f64; 7] = [1.0, 0.5, 0.7, 0.3, 0.9, 1.3, 0.6];
+
+#[test]
+fn valuedice_terms() {
+    check_config("valuedice", plan(false, [0.0; 7], false), 3);
+}
+
+#[test]
+fn valuedice_with_sigmoid() {
+    check_config("valuedice+sigmoid", plan(true, [0.0; 7], false), 4);
+}
+
+#[test]
+fn sparsedice_terms_sigmoid() {
+    check_config("sparsedice", plan(true, SD_W, false), 5);
+}
+
+#[test]
+fn sparsedice_terms_no_sigmoid_shared_samples() {
+    check_config("sparsedice-nosig-shared", plan(false, SD_W, true), 6);
+}
+
+#[test]
+fn sparsedice_single_terms() {
+    // Each term alone (its own plan: the blocks it needs and nothing else).
+    for k in 0..7 {
+        let mut w = [0.0; 7];
+        w[k] = SD_W[k];
+        check_config(
+            &format!("sparsedice term {}", k + 1),
+            plan(true, w, true),
+            10 + k as u64,
+        );
+    }
+}
+
+#[test]
+fn bc_gradient() {
+    let w = world(7);
+    let a_star: Vec<f64> = w.data[4]
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| if i % 3 == 0 { 1.0 } else { x })
+        .collect();
+    let loss = |pi: &Actor<f64>| -> (f64, Mlp<f64>) {
+        let mut cache = ActorCache::new(B, S, H, A);
+        let mut g = Mlp::zeros(pi.net.dims, true);
+        let mut scratch = Vec::new();
+        let (nll, orth) = bc_loss_grad(
+            pi,
+            &w.data[0],
+            &a_star,
+            1e-6,
+            ORTH_W,
+            &mut cache,
+            &mut scratch,
+            &mut g,
+        );
+        (nll + ORTH_W * orth, g)
+    };
+    let (_, g) = loss(&w.pi);
+    let mut pi = w.pi.clone();
+    let h = 1e-6;
+    let mut fd = vec![0.0; g.data.len()];
+    for i in 0..fd.len() {
+        let x0 = pi.net.data[i];
+        pi.net.data[i] = x0 + h;
+        let lp = loss(&pi).0;
+        pi.net.data[i] = x0 - h;
+        let lm = loss(&pi).0;
+        pi.net.data[i] = x0;
+        fd[i] = (lp - lm) / (2.0 * h);
+    }
+    let scale = fd.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let err = fd
+        .iter()
+        .zip(&g.data)
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(
+        scale > 1e-3 && err <= 1e-6 * scale,
+        "bc: err {err:.3e}, scale {scale:.3e}"
+    );
+    // The loss is the mean negative log-likelihood the actor reports.
+    let mut scratch = Vec::new();
+    let mean_lp: f64 = (0..B)
+        .map(|i| {
+            w.pi.log_prob_row(
+                &w.data[0][i * S..(i + 1) * S],
+                &a_star[i * A..(i + 1) * A],
+                1e-6,
+                &mut scratch,
+            )
+        })
+        .sum::<f64>()
+        / B as f64;
+    let mut g2 = Mlp::zeros(w.pi.net.dims, true);
+    let mut cache = ActorCache::new(B, S, H, A);
+    let (nll, _) = bc_loss_grad(
+        &w.pi,
+        &w.data[0],
+        &a_star,
+        1e-6,
+        0.0,
+        &mut cache,
+        &mut scratch,
+        &mut g2,
+    );
+    assert!(
+        (nll + mean_lp).abs() < 1e-10,
+        "nll {nll} vs −mean log π {}",
+        -mean_lp
+    );
+}
