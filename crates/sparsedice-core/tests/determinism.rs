@@ -1,0 +1,65 @@
+//! Same seed → bitwise-identical parameters after N updates; different seed → different.
+
+mod support;
+use sparsedice_core::{Algo, ContrastActions};
+use support::*;
+
+#[test]
+fn same_seed_same_bits_every_algo() {
+    for algo in [Algo::Bc, Algo::ValueDice, Algo::SparseDice] {
+        for threads in [1, 2] {
+            let hp = sparsedice_core::HyperParams { threads, ..hp() };
+            let mut a = learner(algo, &hp, 42);
+            let mut b = learner(algo, &hp, 42);
+            train(&mut a, 0, 12);
+            train(&mut b, 0, 12);
+            assert_eq!(
+                params(&a),
+                params(&b),
+                "{algo:?} threads={threads}: runs diverged"
+            );
+            assert_eq!(a.updates(), 12);
+            let mut c = learner(algo, &hp, 43);
+            train(&mut c, 0, 12);
+            assert_ne!(params(&a), params(&c), "{algo:?}: seed has no effect");
+        }
+    }
+}
+
+#[test]
+fn training_moves_parameters_and_targets_lag() {
+    let mut l = learner(Algo::SparseDice, &hp(), 1);
+    let p0 = params(&l);
+    train(&mut l, 0, 5);
+    assert_ne!(params(&l), p0);
+    // Polyak targets move, but not onto the current nets (τ = 0.005).
+    assert_ne!(l.nu().data, l.target_nu().data);
+    let hard = sparsedice_core::HyperParams {
+        tau: 1.0,
+        contrast_actions: ContrastActions::Uniform,
+        ..hp()
+    };
+    let mut h = learner(Algo::SparseDice, &hard, 1);
+    train(&mut h, 0, 3);
+    assert_eq!(h.nu().data, h.target_nu().data, "tau = 1 must hard-copy");
+    assert_eq!(h.actor().net.data, h.target_actor().net.data);
+}
+
+#[test]
+fn thread_counts_agree_to_rounding() {
+    // Term values are independent of the split; gradients differ only by summation order.
+    let d = Data::new(0);
+    let mut one = learner(Algo::SparseDice, &hp(), 9);
+    let mut two = learner(
+        Algo::SparseDice,
+        &sparsedice_core::HyperParams { threads: 2, ..hp() },
+        9,
+    );
+    let s1 = one.update(&d.batch()).expect("update");
+    let s2 = two.update(&d.batch()).expect("update");
+    assert_eq!(s1.dice_loss.to_bits(), s2.dice_loss.to_bits());
+    assert_eq!(s1.grad_penalty.to_bits(), s2.grad_penalty.to_bits());
+    for (x, y) in one.nu().data.iter().zip(&two.nu().data) {
+        assert!((x - y).abs() <= 1e-5 * (1.0 + x.abs()), "{x} vs {y}");
+    }
+}
