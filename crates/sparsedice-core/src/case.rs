@@ -10,7 +10,7 @@ use crate::engine::Engine;
 use crate::error::CoreError;
 use crate::nn::{Mlp, PARAM_NAMES};
 use crate::npz::{self, Array};
-use crate::plan::{Coefs, Plan, SAMPLE_NAMES, SAMPLES, SD_TERM_NAMES, Sample};
+use crate::plan::{Coefs, Plan, SAMPLE_NAMES, SAMPLES, SD_TERM_NAMES};
 use crate::real::Real;
 use crate::shard::{Inputs, Nets};
 
@@ -217,7 +217,7 @@ impl<T: Real> CaseData<T> {
             contrast_a: g("contrast_expert_a"),
             uniform_a: g("uniform_a"),
             gp_u: g("gp_u"),
-            eps: SAMPLES.map(|s| g(&DATA_KEYS[9 + s as usize][..])),
+            eps: SAMPLES.map(|s| g(DATA_KEYS[9 + s as usize])),
             eps_tgt: g("eps_rb_tgt"),
         }
     }
@@ -387,7 +387,7 @@ pub fn run_case<T: Real>(case: &Case, share: bool, threads: usize) -> BTreeMap<S
     }
     out.insert("nu_loss".into(), sc(terms.nu_loss));
     out.insert("pi_loss".into(), sc(terms.pi_loss));
-    intermediates(case, &plan, &engine, &nets, &mut out);
+    intermediates(case, &plan, &engine, &mut out);
     out
 }
 
@@ -395,13 +395,14 @@ fn intermediates<T: Real>(
     case: &Case,
     plan: &Plan,
     engine: &Engine<T>,
-    nets: &CaseNets<T>,
     out: &mut BTreeMap<String, Array>,
 ) {
     let (bt, a, d) = (case.batch, case.act, plan.d());
     let col = |v: &[T]| Array::new(&[v.len(), 1], v.iter().map(|x| x.to_f64()).collect());
     // Actor samples (current π) and π_t's.
-    let mut samples: Vec<(String, Vec<f64>, Vec<f64>, Vec<f64>)> = Vec::new();
+    // (name, actions, μ, log σ)
+    type SampleArrays = (String, Vec<f64>, Vec<f64>, Vec<f64>);
+    let mut samples: Vec<SampleArrays> = Vec::new();
     for smp in SAMPLES {
         let Some(k) = plan.block_of[smp as usize] else {
             continue;
@@ -519,7 +520,6 @@ fn intermediates<T: Real>(
             .collect();
         out.insert("inter/bellman/target".into(), col(&target));
     }
-    let _ = (nets, Sample::Bc);
 }
 
 /// Compares `ours` with `reference` key by key like `ref_update.py compare`: every reference

@@ -214,7 +214,7 @@ impl Learner {
 
     fn check_batch(&self, batch: &Batch) -> Result<usize, CoreError> {
         let (s, a) = (self.obs_dim, self.act_dim);
-        if batch.expert_s.is_empty() || batch.expert_s.len() % s != 0 {
+        if batch.expert_s.is_empty() || !batch.expert_s.len().is_multiple_of(s) {
             return Err(CoreError::BatchShape {
                 field: "expert_s",
                 got: batch.expert_s.len(),

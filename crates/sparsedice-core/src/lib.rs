@@ -8,6 +8,9 @@
 //! Entry point: [`Learner`]. The exact math is in `valuedice.rs`, `sparsedice.rs`, `bc.rs`,
 //! and the stacked passes in `shard.rs`.
 
+// Index loops over rows/columns read like the equations they implement.
+#![allow(clippy::needless_range_loop)]
+
 pub mod actor;
 pub mod bc;
 pub mod case;

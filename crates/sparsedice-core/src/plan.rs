@@ -114,6 +114,7 @@ pub struct Plan {
 }
 
 impl Plan {
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         obs: usize,
         act: usize,

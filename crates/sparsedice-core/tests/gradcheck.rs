@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)]
 //! Central finite differences (f64, h = 1e-6) of EVERY term's gradient, both networks, at odd
 //! sizes, for ValueDICE, SparseDice with and without the sigmoid, shared samples, and BC.
 //! The f64 instantiation runs the same generic code as the f32 learner.
