@@ -1,13 +1,27 @@
+//! faer f32 GEMM rate on the update's shapes (row-major operands), wall and per CPU-second.
 use sparsedice_core::linalg::{self, gemm};
 use std::time::Instant;
+
+fn cpu() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: valid out-pointer; the clock exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + 1e-9 * ts.tv_nsec as f64
+}
+
 fn main() {
-    for &(m, k, n, ta, tb) in &[
+    let shapes = [
         (256usize, 256usize, 256usize, false, false),
         (1792, 256, 256, false, false),
         (1792, 256, 256, false, true),
         (256, 1792, 256, true, false),
         (768, 256, 256, false, false),
-    ] {
+        (896, 256, 256, false, false),
+    ];
+    for (m, k, n, ta, tb) in shapes {
         let a = vec![0.5f32; m * k];
         let b = vec![0.25f32; k * n];
         let mut c = vec![0f32; m * n];
@@ -25,14 +39,17 @@ fn main() {
             gemm(&mut c, opa, opb, false);
         }
         let reps = 30;
-        let t = Instant::now();
+        let (t, c0) = (Instant::now(), cpu());
         for _ in 0..reps {
             gemm(&mut c, opa, opb, false);
         }
         let s = t.elapsed().as_secs_f64() / reps as f64;
+        let cs = (cpu() - c0) / reps as f64;
+        let f = 2.0 * (m * n * k) as f64;
         println!(
-            "{m}x{k}x{n} ta={ta} tb={tb}: {:.1} GFLOP/s",
-            2.0 * (m * n * k) as f64 / s / 1e9
+            "{m}x{k}x{n} ta={ta} tb={tb}: {:.1} GFLOP/s wall, {:.1} per cpu-second",
+            f / s / 1e9,
+            f / cs / 1e9
         );
     }
 }

@@ -249,10 +249,9 @@ pub fn mlp_backward<T: Real>(
 /// `dz ← dz ⊙ [h > 0]` (relu'(0) = 0).
 pub fn relu_mask<T: Real>(dz: &mut [T], h: &[T]) {
     let zero = T::lit(0.0);
+    // A select, not a branch: the mask is data-dependent and would mispredict.
     for (d, &hh) in dz.iter_mut().zip(h) {
-        if hh <= zero {
-            *d = zero;
-        }
+        *d = if hh > zero { *d } else { zero };
     }
 }
 

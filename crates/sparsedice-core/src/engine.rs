@@ -199,9 +199,9 @@ impl<T: Real> Engine<T> {
         let gl = self.globals;
         let last = self.shards.len() - 1;
         let orth = run_all(&mut self.shards, |i, sh| {
-            sh.backward(plan, nets, inp, &gl, co, i == last)
+            sh.backward(plan, nets, inp, &gl, co, (i, last + 1))
         });
-        terms.orth_reg = orth[last].to_f64();
+        terms.orth_reg = orth.iter().fold(T::lit(0.0), |s, &x| s + x).to_f64();
         let mut clock = Instant::now();
         g_nu.data.copy_from_slice(&self.shards[0].g_nu.data);
         g_pi.data.copy_from_slice(&self.shards[0].g_pi.data);

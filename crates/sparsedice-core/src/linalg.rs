@@ -11,6 +11,8 @@ pub struct Op<'a, T> {
     pub data: &'a [T],
     pub rows: usize,
     pub cols: usize,
+    /// Row stride (≥ cols; = cols when contiguous).
+    pub ld: usize,
     pub t: bool,
 }
 
@@ -20,6 +22,7 @@ pub fn n<T>(data: &[T], rows: usize, cols: usize) -> Op<'_, T> {
         data,
         rows,
         cols,
+        ld: cols,
         t: false,
     }
 }
@@ -30,14 +33,35 @@ pub fn t<T>(data: &[T], rows: usize, cols: usize) -> Op<'_, T> {
         data,
         rows,
         cols,
+        ld: cols,
         t: true,
+    }
+}
+
+/// Columns `c0..c0 + cols` of a stored `[rows, ld]` matrix.
+pub fn cols<T>(data: &[T], rows: usize, ld: usize, c0: usize, cols: usize) -> Op<'_, T> {
+    Op {
+        data: &data[c0..],
+        rows,
+        cols,
+        ld,
+        t: false,
     }
 }
 
 impl<'a, T: Real> Op<'a, T> {
     fn view(self) -> MatRef<'a, T> {
-        let m =
-            MatRef::from_row_major_slice(&self.data[..self.rows * self.cols], self.rows, self.cols);
+        let m = if self.ld == self.cols {
+            MatRef::from_row_major_slice(&self.data[..self.rows * self.cols], self.rows, self.cols)
+        } else {
+            let len = (self.rows - 1) * self.ld + self.cols;
+            MatRef::from_row_major_slice_with_stride(
+                &self.data[..len],
+                self.rows,
+                self.cols,
+                self.ld,
+            )
+        };
         if self.t { m.transpose() } else { m }
     }
 }

@@ -70,29 +70,53 @@ pub fn polyak(target: &mut [f32], source: &[f32], tau: f64) {
 /// `R = Σ_W ‖(WᵀW) ⊙ (1 − I)‖²_F`, `∂R/∂W = 4 W ((WᵀW) ⊙ (1 − I))`.
 /// Returns `R`; adds `coef · ∂R/∂W` into `grad` when `coef ≠ 0`. `scratch` is reused.
 pub fn orth_reg<T: Real>(net: &Mlp<T>, grad: &mut Mlp<T>, coef: T, scratch: &mut Vec<T>) -> T {
+    orth_reg_part(net, grad, coef, scratch, 0, 1)
+}
+
+/// The share `part` of `parts` of [`orth_reg`]: the columns `j` of `M = WᵀW` (and of the
+/// gradient) in this part's range. The parts' values and gradients sum to the whole, so
+/// shards can split the work.
+pub fn orth_reg_part<T: Real>(
+    net: &Mlp<T>,
+    grad: &mut Mlp<T>,
+    coef: T,
+    scratch: &mut Vec<T>,
+    part: usize,
+    parts: usize,
+) -> T {
     let mut total = T::lit(0.0);
     for l in 0..3 {
         let (rows, cols) = (net.dims[l], net.dims[l + 1]);
+        let (c0, c1) = (part * cols / parts, (part + 1) * cols / parts);
+        let k = c1 - c0;
+        if k == 0 {
+            continue;
+        }
         let w = net.w(l);
-        scratch.resize(cols * cols, T::lit(0.0));
-        let m = &mut scratch[..cols * cols];
-        gemm(m, linalg::t(w, rows, cols), linalg::n(w, rows, cols), false);
-        for i in 0..cols {
-            m[i * cols + i] = T::lit(0.0);
+        scratch.resize(cols * k + rows * k, T::lit(0.0));
+        let (m, g) = scratch.split_at_mut(cols * k);
+        // M[:, c0..c1] = Wᵀ W[:, c0..c1], off-diagonal part only.
+        gemm(
+            m,
+            linalg::t(w, rows, cols),
+            linalg::cols(w, rows, cols, c0, k),
+            false,
+        );
+        for j in 0..k {
+            m[(c0 + j) * k + j] = T::lit(0.0);
         }
         for &x in m.iter() {
             total += x * x;
         }
         if coef != T::lit(0.0) {
-            for x in m.iter_mut() {
-                *x *= T::lit(4.0) * coef;
+            gemm(g, linalg::n(w, rows, cols), linalg::n(m, cols, k), false);
+            let four_c = T::lit(4.0) * coef;
+            let gw = grad.w_mut(l);
+            for r in 0..rows {
+                for j in 0..k {
+                    gw[r * cols + c0 + j] += four_c * g[r * k + j];
+                }
             }
-            gemm(
-                grad.w_mut(l),
-                linalg::n(w, rows, cols),
-                linalg::n(m, cols, cols),
-                true,
-            );
         }
     }
     total

@@ -343,7 +343,7 @@ impl<T: Real> Shard<T> {
     }
 
     /// Phase 2: upstreams and this shard's partial gradients (`g_nu`, `g_pi`). Returns the
-    /// orthogonal regulariser's value when `do_orth` (one shard computes it).
+    /// share `orth_part = (part, parts)` of the orthogonal regulariser's value.
     pub fn backward(
         &mut self,
         plan: &Plan,
@@ -351,7 +351,7 @@ impl<T: Real> Shard<T> {
         inp: &Inputs<'_, T>,
         gl: &Globals<T>,
         co: &Coefs,
-        do_orth: bool,
+        orth_part: (usize, usize),
     ) -> T {
         let (a, h, d, b) = (plan.act, plan.hidden, plan.d(), self.b);
         let nb = plan.nu;
@@ -456,7 +456,6 @@ impl<T: Real> Shard<T> {
 
         self.prof.lap(6, &mut clock);
         // 2. π: action upstreams, then the actor's backward
-        let mut orth = zero;
         if co.any_pi() {
             self.pi.da.fill(zero);
             let links = [
@@ -497,14 +496,14 @@ impl<T: Real> Shard<T> {
             self.pi.backward(nets.pi, &mut self.g_pi);
         }
         self.prof.lap(7, &mut clock);
-        if do_orth {
-            orth = crate::optim::orth_reg(
-                &nets.pi.net,
-                &mut self.g_pi,
-                T::lit(co.pi_orth),
-                &mut self.orth_scratch,
-            );
-        }
+        let orth = crate::optim::orth_reg_part(
+            &nets.pi.net,
+            &mut self.g_pi,
+            T::lit(co.pi_orth),
+            &mut self.orth_scratch,
+            orth_part.0,
+            orth_part.1,
+        );
 
         self.prof.lap(8, &mut clock);
         // 3. ν: GP rows' second-order pass, then one GEMM per kernel over all rows
@@ -574,9 +573,7 @@ impl<T: Real> Shard<T> {
                     }
                     for ((o, &hh), &y) in gw2.iter_mut().zip(h2r).zip(&self.dd2[i * h..(i + 1) * h])
                     {
-                        if hh > zero {
-                            *o += y;
-                        }
+                        *o += if hh > zero { y } else { zero };
                     }
                 } else {
                     for (o, &x) in l1.iter_mut().zip(h1r) {

@@ -99,8 +99,10 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     }
+    let gemm_rate = calibrate_gemm(b, a.hidden);
     let prof0 = learner.profile();
     let f0 = flops();
+    let c0 = cpu_secs();
     let t0 = Instant::now();
     for _ in 0..a.updates {
         if let Err(e) = learner.update(&batch) {
@@ -109,6 +111,7 @@ fn main() -> ExitCode {
         }
     }
     let secs = t0.elapsed().as_secs_f64();
+    let cpu = cpu_secs() - c0;
     let fl = (flops() - f0) as f64;
     let n = a.updates as f64;
     let name = algo.name();
@@ -125,6 +128,21 @@ fn main() -> ExitCode {
         1e3 * secs / n,
         fl / n / 1e9,
         fl / secs / 1e9
+    );
+    println!(
+        "raw faer GEMM on this machine now: {:.1} GFLOP/s per thread (1792x{h}x{h}); update matmuls at {:.0}% of it; matmul-bound limit {:.1} updates/s per thread",
+        gemm_rate / 1e9,
+        100.0 * fl / (secs * a.threads as f64) / gemm_rate,
+        gemm_rate / (fl / n),
+        h = a.hidden
+    );
+    // On a shared machine the process's CPU time shows what an idle core would do.
+    println!(
+        "cpu_secs_per_update={:.3}ms cpu_updates_per_s={:.1} (per core: {:.1}; wall/cpu = {:.2})",
+        1e3 * cpu / n,
+        n / cpu,
+        n / (cpu / a.threads as f64),
+        secs / (cpu / a.threads as f64)
     );
     let prof = learner.profile();
     let total: f64 = prof.secs.iter().zip(prof0.secs).map(|(x, y)| x - y).sum();
@@ -143,4 +161,46 @@ fn main() -> ExitCode {
         1e3 * secs / n
     );
     ExitCode::SUCCESS
+}
+
+/// CPU seconds used by this process (all threads).
+fn cpu_secs() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_PROCESS_CPUTIME_ID is always available on Linux.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    ts.tv_sec as f64 + 1e-9 * ts.tv_nsec as f64
+}
+
+/// FLOP/s of one faer GEMM of the update's biggest shape (the stacked ν layer), measured now.
+fn calibrate_gemm(batch: usize, hidden: usize) -> f64 {
+    use sparsedice_core::linalg::{self, gemm};
+    let m = 7 * batch;
+    let x = vec![0.5f32; m * hidden];
+    let w = vec![0.25f32; hidden * hidden];
+    let mut y = vec![0.0f32; m * hidden];
+    for _ in 0..3 {
+        gemm(
+            &mut y,
+            linalg::n(&x, m, hidden),
+            linalg::n(&w, hidden, hidden),
+            false,
+        );
+    }
+    let reps = 20;
+    let t = Instant::now();
+    for _ in 0..reps {
+        gemm(
+            &mut y,
+            linalg::n(&x, m, hidden),
+            linalg::n(&w, hidden, hidden),
+            false,
+        );
+    }
+    (2 * m * hidden * hidden * reps) as f64 / t.elapsed().as_secs_f64()
 }
