@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::actor::{Actor, ActorCache};
 use crate::bc::bc_loss_grad;
+use crate::bn;
 use crate::config::{Algo, ContrastActions, HyperParams};
 use crate::engine::Engine;
 use crate::error::CoreError;
@@ -84,6 +85,15 @@ struct Work {
     gp_u: Vec<f32>,
     g_nu: Mlp<f32>,
     g_pi: Mlp<f32>,
+    /// Batch norm: the statistics rows [s*, a*; s, a], the statistics, the folded ν and ν_t,
+    /// the folded gradient and the BN parameters' gradient.
+    bn_x: Vec<f32>,
+    bn_stats: bn::Stats<f32>,
+    bn_tstats: bn::Stats<f32>,
+    nu_f: Mlp<f32>,
+    tgt_nu_f: Mlp<f32>,
+    g_nu_f: Mlp<f32>,
+    g_bn: Vec<f32>,
     scratch: Vec<f32>,
     prof: Prof,
 }
@@ -99,6 +109,10 @@ pub struct Learner {
     tgt_nu: Mlp<f32>,
     tgt_pi: Actor<f32>,
     nu_opt: Adam,
+    /// Batch-norm parameters of ν and ν_t (`[γ1, β1, γ2, β2]` or `[γ, β]`; empty without BN).
+    nu_bn: Vec<f32>,
+    tgt_nu_bn: Vec<f32>,
+    nu_bn_opt: Adam,
     pi_opt: Adam,
     rng: Pcg64,
     updates: u64,
@@ -117,12 +131,6 @@ impl Learner {
         seed: u64,
     ) -> Result<Self, CoreError> {
         hp.validate()?;
-        if hp.batch_norm != crate::config::BatchNorm::None {
-            return Err(CoreError::Config {
-                field: "batch_norm",
-                why: "batch normalisation is not implemented yet".into(),
-            });
-        }
         if obs_dim == 0 || act_dim == 0 {
             return Err(CoreError::Config {
                 field: "obs_dim/act_dim",
@@ -145,6 +153,9 @@ impl Learner {
             obs_dim,
             act_dim,
             nu_opt: adam(nu.data.len(), hp.nu_lr),
+            nu_bn: bn::init_params(hp.batch_norm, h),
+            tgt_nu_bn: bn::init_params(hp.batch_norm, h),
+            nu_bn_opt: adam(bn::init_params(hp.batch_norm, h).len(), hp.nu_lr),
             pi_opt: adam(pi.net.data.len(), hp.pi_lr),
             tgt_nu: nu.clone(),
             tgt_pi: pi.clone(),
@@ -269,6 +280,7 @@ impl Learner {
         if stale {
             let plan = self.plan();
             let a = self.act_dim;
+            let out_bias = plan.nu_out_bias;
             let z = |n: usize| vec![0.0f32; n];
             let (engine, bc) = if self.algo == Algo::Bc {
                 (
@@ -292,6 +304,13 @@ impl Learner {
                 g_pi: Mlp::zeros(self.pi.net.dims, true),
                 scratch: Vec::new(),
                 prof: Prof::default(),
+                bn_x: z(2 * b * (self.obs_dim + a)),
+                bn_stats: bn::Stats::default(),
+                bn_tstats: bn::Stats::default(),
+                nu_f: Mlp::zeros(self.nu.dims, out_bias),
+                tgt_nu_f: Mlp::zeros(self.nu.dims, out_bias),
+                g_nu_f: Mlp::zeros(self.nu.dims, out_bias),
+                g_bn: z(self.nu_bn.len()),
             }));
         }
         self.work.as_deref_mut().expect("just built")
@@ -318,12 +337,16 @@ impl Learner {
         let work = self.work.as_deref_mut().expect("built by compute");
         if self.algo != Algo::Bc {
             self.nu_opt.step(&mut self.nu.data, &work.g_nu.data);
+            if !self.nu_bn.is_empty() {
+                self.nu_bn_opt.step(&mut self.nu_bn, &work.g_bn);
+            }
         }
         self.pi_opt.step(&mut self.pi.net.data, &work.g_pi.data);
         self.updates = step;
         if self.algo == Algo::SparseDice {
             polyak(&mut self.tgt_nu.data, &self.nu.data, self.hp.tau);
             polyak(&mut self.tgt_pi.net.data, &self.pi.net.data, self.hp.tau);
+            polyak(&mut self.tgt_nu_bn, &self.nu_bn, self.hp.tau);
         }
         work.prof.lap(11, &mut clock);
         check_finite(&self.nu.data, step, |i| {
@@ -332,6 +355,7 @@ impl Learner {
         check_finite(&self.pi.net.data, step, |i| {
             format!("parameter pi.{}", self.pi.net.tensor_name(i))
         })?;
+        check_finite(&self.nu_bn, step, |_| "parameter nu.batch_norm".to_string())?;
         Ok(stats)
     }
 
@@ -435,17 +459,73 @@ impl Learner {
                 eps: std::array::from_fn(|k| &w.eps[SAMPLES[k] as usize][..]),
                 eps_tgt: &w.eps_tgt,
             };
+            let bn_mode = self.hp.batch_norm;
+            let use_bn = !self.nu_bn.is_empty();
+            if use_bn {
+                // Statistics rows: the real transitions [s*, a*] then [s, a].
+                let (s_dim, d) = (self.obs_dim, self.obs_dim + a);
+                for (half, (st, ac)) in [(batch.expert_s, batch.expert_a), (batch.rb_s, batch.rb_a)]
+                    .into_iter()
+                    .enumerate()
+                {
+                    for i in 0..b {
+                        let row = &mut w.bn_x[(half * b + i) * d..(half * b + i + 1) * d];
+                        row[..s_dim].copy_from_slice(&st[i * s_dim..(i + 1) * s_dim]);
+                        row[s_dim..].copy_from_slice(&ac[i * a..(i + 1) * a]);
+                    }
+                }
+                bn::stats(
+                    &self.nu,
+                    &self.nu_bn,
+                    bn_mode,
+                    &w.bn_x,
+                    2 * b,
+                    &mut w.bn_stats,
+                );
+                bn::fold(&self.nu, &self.nu_bn, bn_mode, &w.bn_stats, &mut w.nu_f);
+                bn::stats(
+                    &self.tgt_nu,
+                    &self.tgt_nu_bn,
+                    bn_mode,
+                    &w.bn_x,
+                    2 * b,
+                    &mut w.bn_tstats,
+                );
+                bn::fold(
+                    &self.tgt_nu,
+                    &self.tgt_nu_bn,
+                    bn_mode,
+                    &w.bn_tstats,
+                    &mut w.tgt_nu_f,
+                );
+            }
             w.prof.lap(0, &mut clock);
             let nets = Nets {
-                nu: &self.nu,
+                nu: if use_bn { &w.nu_f } else { &self.nu },
                 pi: &self.pi,
-                tgt_nu: &self.tgt_nu,
+                tgt_nu: if use_bn { &w.tgt_nu_f } else { &self.tgt_nu },
                 tgt_pi: &self.tgt_pi,
             };
             let mut terms = engine.forward(&nets, &inp);
             check_terms(&terms, step)?;
             let co = Coefs::losses(&engine.plan, gp_w, orth_w);
-            engine.backward(&nets, &inp, &co, &mut terms, &mut w.g_nu, &mut w.g_pi);
+            if use_bn {
+                engine.backward(&nets, &inp, &co, &mut terms, &mut w.g_nu_f, &mut w.g_pi);
+                bn::unfold(
+                    &self.nu,
+                    &self.nu_bn,
+                    bn_mode,
+                    &w.bn_stats,
+                    &w.g_nu_f,
+                    &mut w.g_nu,
+                    &mut w.g_bn,
+                );
+                check_finite(&w.g_bn, step, |_| {
+                    "gradient of nu_loss wrt nu.batch_norm".to_string()
+                })?;
+            } else {
+                engine.backward(&nets, &inp, &co, &mut terms, &mut w.g_nu, &mut w.g_pi);
+            }
             for (name, v) in [
                 ("orth_reg", terms.orth_reg),
                 ("nu_loss", terms.nu_loss),

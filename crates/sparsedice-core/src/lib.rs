@@ -13,6 +13,7 @@
 
 pub mod actor;
 pub mod bc;
+pub mod bn;
 pub mod case;
 pub mod config;
 pub mod engine;

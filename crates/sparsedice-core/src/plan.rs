@@ -101,6 +101,8 @@ pub struct Plan {
     pub gamma: f64,
     pub alpha: f64,
     pub gp_eps: f64,
+    /// ν carries an output bias (only the folded network of `BatchNorm::Output`).
+    pub nu_out_bias: bool,
     /// SparseDice weights 1..7 (a term is on iff its weight ≠ 0).
     pub w: [f64; 7],
     /// The owner sample of each current-actor block (it supplies the block's noise).
@@ -187,6 +189,7 @@ impl Plan {
             gamma,
             alpha,
             gp_eps: f32::EPSILON as f64,
+            nu_out_bias: false,
             w,
             pi_blocks,
             block_of,
@@ -202,7 +205,7 @@ impl Plan {
     }
 
     pub fn from_hp(algo: Algo, obs: usize, act: usize, hp: &HyperParams) -> Self {
-        Plan::new(
+        let mut p = Plan::new(
             obs,
             act,
             hp.hidden,
@@ -211,7 +214,9 @@ impl Plan {
             hp.alpha,
             hp.effective_weights(algo).as_array(),
             hp.share_samples,
-        )
+        );
+        p.nu_out_bias = hp.batch_norm == crate::config::BatchNorm::Output;
+        p
     }
 
     pub fn on(&self, k: usize) -> bool {

@@ -159,7 +159,7 @@ impl<T: Real> Shard<T> {
             gq: vec![z; 2 * b * d],
             da_gp: vec![z; 2 * b * h],
             dd2: vec![z; 2 * b * h],
-            g_nu: Mlp::zeros([d, h, h, 1], false),
+            g_nu: Mlp::zeros([d, h, h, 1], plan.nu_out_bias),
             g_pi: Mlp::zeros([s, h, h, 2 * a], true),
             orth_scratch: Vec::new(),
             prof: Prof::default(),
@@ -591,6 +591,11 @@ impl<T: Real> Shard<T> {
                         *o += u * x;
                     }
                 }
+            }
+            if plan.nu_out_bias {
+                // ∂f/∂b2 = 1 for every row.
+                let s = self.uf[..n].iter().fold(zero, |s, &u| s + u);
+                rest[o[5] - o[4]] += s;
             }
             let gb1 = &mut gw[o[3]..o[4]];
             for row in 0..n {

@@ -63,3 +63,29 @@ fn thread_counts_agree_to_rounding() {
         assert!((x - y).abs() <= 1e-5 * (1.0 + x.abs()), "{x} vs {y}");
     }
 }
+
+#[test]
+fn batch_norm_variants_train_deterministically() {
+    for bn in [
+        sparsedice_core::BatchNorm::Hidden,
+        sparsedice_core::BatchNorm::Output,
+    ] {
+        for algo in [Algo::ValueDice, Algo::SparseDice] {
+            let hp = sparsedice_core::HyperParams {
+                batch_norm: bn,
+                ..hp()
+            };
+            let mut a = learner(algo, &hp, 4);
+            let mut b = learner(algo, &hp, 4);
+            let p0 = params(&a);
+            train(&mut a, 0, 6);
+            train(&mut b, 0, 6);
+            assert_eq!(params(&a), params(&b), "{bn:?} {algo:?}");
+            assert_ne!(params(&a), p0);
+            // and differs from the plain network's run
+            let mut plain = learner(algo, &support::hp(), 4);
+            train(&mut plain, 0, 6);
+            assert_ne!(params(&a), params(&plain), "{bn:?} had no effect");
+        }
+    }
+}

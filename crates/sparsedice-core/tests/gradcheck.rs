@@ -344,3 +344,92 @@ fn bc_gradient() {
         -mean_lp
     );
 }
+
+/// Batch norm (statistics frozen within the update, as the learner does): the folded
+/// network's gradient, unfolded by the chain rule, equals central differences of ν's loss in
+/// the original parameters W, b, γ, β.
+fn check_bn(mode: sparsedice_core::BatchNorm, sigmoid: bool, seed: u64) {
+    use sparsedice_core::bn;
+    let w = world(seed);
+    let mut plan = plan(sigmoid, [0.0; 7], false);
+    plan.nu_out_bias = mode == sparsedice_core::BatchNorm::Output;
+    let mut rng = Pcg64::seed_from_u64(seed);
+    let mut bnp: Vec<f64> = bn::init_params(mode, H).iter().map(|&x| x as f64).collect();
+    for x in &mut bnp {
+        *x += 0.2 * rng.sample::<f64, _>(StandardNormal);
+    }
+    let d = S + A;
+    let mut x = vec![0.0; 2 * B * d];
+    for (half, (s, a)) in [(&w.data[0], &w.data[4]), (&w.data[2], &w.data[5])]
+        .into_iter()
+        .enumerate()
+    {
+        for i in 0..B {
+            x[(half * B + i) * d..(half * B + i) * d + S].copy_from_slice(&s[i * S..(i + 1) * S]);
+            x[(half * B + i) * d + S..(half * B + i + 1) * d]
+                .copy_from_slice(&a[i * A..(i + 1) * A]);
+        }
+    }
+    let mut st = bn::Stats::default();
+    bn::stats(&w.nu, &bnp, mode, &x, 2 * B, &mut st);
+    let nu_loss = |nu: &Mlp<f64>, bnp: &[f64]| -> (f64, Mlp<f64>) {
+        let mut folded = Mlp::zeros(nu.dims, plan.nu_out_bias);
+        bn::fold(nu, bnp, mode, &st, &mut folded);
+        let mut e = Engine::<f64>::new(plan.clone(), B, 1);
+        let nets = Nets {
+            nu: &folded,
+            pi: &w.pi,
+            tgt_nu: &w.tgt_nu,
+            tgt_pi: &w.tgt_pi,
+        };
+        let inp = inputs(&w);
+        let mut t = e.forward(&nets, &inp);
+        let lse = e.globals.dice.max + e.globals.dice.z.ln();
+        let co = sparsedice_core::plan::Coefs::losses(&plan, GP_W, ORTH_W);
+        let mut gf = Mlp::zeros(nu.dims, plan.nu_out_bias);
+        let mut gp = Mlp::zeros(w.pi.net.dims, true);
+        e.backward(&nets, &inp, &co, &mut t, &mut gf, &mut gp);
+        (lse - t.dice_linear + GP_W * t.grad_penalty, gf)
+    };
+    let (_, gf) = nu_loss(&w.nu, &bnp);
+    let mut g = Mlp::zeros(w.nu.dims, false);
+    let mut gbn = vec![0.0; bnp.len()];
+    bn::unfold(&w.nu, &bnp, mode, &st, &gf, &mut g, &mut gbn);
+    let h = 1e-6;
+    // All parameters in one vector: ν's, then BN's.
+    let n_nu = w.nu.data.len();
+    let mut all: Vec<f64> = w.nu.data.iter().chain(&bnp).copied().collect();
+    let eval = |all: &[f64]| {
+        let mut nu = w.nu.clone();
+        nu.data.copy_from_slice(&all[..n_nu]);
+        nu_loss(&nu, &all[n_nu..]).0
+    };
+    let analytic: Vec<f64> = g.data.iter().chain(&gbn).copied().collect();
+    let (mut err, mut scale) = (0.0f64, 0.0f64);
+    for i in 0..all.len() {
+        let x0 = all[i];
+        all[i] = x0 + h;
+        let lp = eval(&all);
+        all[i] = x0 - h;
+        let lm = eval(&all);
+        all[i] = x0;
+        let fd = (lp - lm) / (2.0 * h);
+        err = err.max((fd - analytic[i]).abs());
+        scale = scale.max(fd.abs());
+    }
+    assert!(
+        scale > 1e-3 && err <= 1e-6 * scale,
+        "bn {mode:?} sigmoid={sigmoid}: err {err:.3e} scale {scale:.3e}"
+    );
+    // The BN parameters do get a gradient.
+    assert!(gbn.iter().any(|x| x.abs() > 1e-6));
+}
+
+#[test]
+fn batch_norm_hidden_and_output() {
+    use sparsedice_core::BatchNorm;
+    check_bn(BatchNorm::Hidden, false, 21);
+    check_bn(BatchNorm::Hidden, true, 22);
+    check_bn(BatchNorm::Output, false, 23);
+    check_bn(BatchNorm::Output, true, 24);
+}
