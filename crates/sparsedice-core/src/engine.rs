@@ -7,11 +7,10 @@
 
 use crate::nn::Mlp;
 use crate::plan::{Coefs, Plan, Sample, Terms};
-use crate::prof::Prof;
+use crate::prof::{Clock, Prof};
 use crate::real::Real;
 use crate::shard::{Globals, Inputs, Nets, Shard};
 use crate::{sparsedice, valuedice};
-use std::time::Instant;
 
 #[derive(Clone, Debug)]
 pub struct Engine<T> {
@@ -85,7 +84,7 @@ impl<T: Real> Engine<T> {
             sh.forward(plan, nets, inp);
             T::lit(0.0)
         });
-        let mut clock = Instant::now();
+        let mut clock = Clock::start();
         self.gather();
         let t = self.values(inp);
         self.prof.lap(5, &mut clock);
@@ -202,7 +201,7 @@ impl<T: Real> Engine<T> {
             sh.backward(plan, nets, inp, &gl, co, (i, last + 1))
         });
         terms.orth_reg = orth.iter().fold(T::lit(0.0), |s, &x| s + x).to_f64();
-        let mut clock = Instant::now();
+        let mut clock = Clock::start();
         g_nu.data.copy_from_slice(&self.shards[0].g_nu.data);
         g_pi.data.copy_from_slice(&self.shards[0].g_pi.data);
         for sh in &self.shards[1..] {
@@ -233,9 +232,7 @@ impl<T> Engine<T> {
     pub fn profile(&self) -> Prof {
         let mut p = self.prof.clone();
         if let Some(sh) = self.shards.first() {
-            for (o, x) in p.secs.iter_mut().zip(sh.prof.secs) {
-                *o += x;
-            }
+            p.add(&sh.prof);
         }
         p
     }

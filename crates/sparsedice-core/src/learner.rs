@@ -16,9 +16,8 @@ use crate::error::CoreError;
 use crate::nn::Mlp;
 use crate::optim::{Adam, polyak};
 use crate::plan::{Coefs, Plan, SAMPLES, SD_TERM_NAMES, Terms};
-use crate::prof::Prof;
+use crate::prof::{Clock, Prof};
 use crate::shard::{Inputs, Nets};
-use std::time::Instant;
 
 /// One training batch: `B` rows each; `S` = observation width (absorbing flag included).
 #[derive(Clone, Copy, Debug)]
@@ -212,9 +211,7 @@ impl Learner {
         };
         let mut p = w.prof.clone();
         if let Some(e) = &w.engine {
-            for (o, x) in p.secs.iter_mut().zip(e.profile().secs) {
-                *o += x;
-            }
+            p.add(&e.profile());
         }
         p
     }
@@ -333,7 +330,7 @@ impl Learner {
                 return Err(e);
             }
         };
-        let mut clock = Instant::now();
+        let mut clock = Clock::start();
         let work = self.work.as_deref_mut().expect("built by compute");
         if self.algo != Algo::Bc {
             self.nu_opt.step(&mut self.nu.data, &work.g_nu.data);
@@ -416,7 +413,7 @@ impl Learner {
         };
         let out = (|| {
             let w = &mut *work;
-            let mut clock = Instant::now();
+            let mut clock = Clock::start();
             let engine = w.engine.as_mut().expect("dice work");
             let plan = &engine.plan;
             // Noise, in a fixed order: ε per actor block, π_t's ε, a″, ã (uniform mode), u.

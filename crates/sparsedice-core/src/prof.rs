@@ -19,19 +19,45 @@ pub const PHASES: [&str; 12] = [
     "sum shards + adam + polyak",
 ];
 
-/// Seconds spent per phase (shard 0's view for the parallel phases).
+/// Seconds and GEMM flops spent per phase (shard 0's view for the parallel phases).
 #[derive(Clone, Debug, Default)]
 pub struct Prof {
     pub secs: [f64; PHASES.len()],
+    /// Exact with one thread (the flop counter is process-wide).
+    pub flops: [u64; PHASES.len()],
+}
+
+/// A running lap clock.
+pub struct Clock {
+    t: Instant,
+    f: u64,
+}
+
+impl Clock {
+    pub fn start() -> Self {
+        Clock {
+            t: Instant::now(),
+            f: flops(),
+        }
+    }
 }
 
 impl Prof {
-    /// Adds the time since `*t` to phase `i` and restarts the clock.
+    /// Adds the time and flops since the clock's last lap to phase `i`.
     #[inline]
-    pub fn lap(&mut self, i: usize, t: &mut Instant) {
-        let now = Instant::now();
-        self.secs[i] += (now - *t).as_secs_f64();
-        *t = now;
+    pub fn lap(&mut self, i: usize, c: &mut Clock) {
+        let (now, f) = (Instant::now(), flops());
+        self.secs[i] += (now - c.t).as_secs_f64();
+        self.flops[i] += f - c.f;
+        c.t = now;
+        c.f = f;
+    }
+
+    pub fn add(&mut self, other: &Prof) {
+        for i in 0..PHASES.len() {
+            self.secs[i] += other.secs[i];
+            self.flops[i] += other.flops[i];
+        }
     }
 }
 

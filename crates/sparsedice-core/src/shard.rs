@@ -24,10 +24,9 @@ use crate::actor::{Actor, ActorCache, relu_mask};
 use crate::linalg::{self, gemm};
 use crate::nn::Mlp;
 use crate::plan::{Coefs, Plan, Sample, Src};
-use crate::prof::Prof;
+use crate::prof::{Clock, Prof};
 use crate::real::{Real, sigmoid};
 use crate::{sparsedice, valuedice};
-use std::time::Instant;
 
 /// Rows `r0..r0 + b` of a global `[B, w]` array.
 fn rows_of<T>(m: &[T], r0: usize, b: usize, w: usize) -> &[T] {
@@ -178,7 +177,7 @@ impl<T: Real> Shard<T> {
 
     pub fn forward(&mut self, plan: &Plan, nets: &Nets<'_, T>, inp: &Inputs<'_, T>) {
         let (s, a, h, d, b) = (plan.obs, plan.act, plan.hidden, plan.d(), self.b);
-        let mut clock = Instant::now();
+        let mut clock = Clock::start();
         // 1. actor samples, one stacked pass
         for (k, &smp) in plan.pi_blocks.iter().enumerate() {
             let st = rows_of(inp.states(smp.states()), self.r0, self.b, s);
@@ -358,7 +357,7 @@ impl<T: Real> Shard<T> {
         let n = nb.count * b;
         let bt = gl.b_total;
         let zero = T::lit(0.0);
-        let mut clock = Instant::now();
+        let mut clock = Clock::start();
         self.g_nu.data.fill(zero);
         self.g_pi.data.fill(zero);
         self.up_nu.fill(zero);

@@ -148,10 +148,13 @@ fn main() -> ExitCode {
     let total: f64 = prof.secs.iter().zip(prof0.secs).map(|(x, y)| x - y).sum();
     println!("profile (ms per update; parallel phases as seen by shard 0):");
     for (i, p) in PHASES.iter().enumerate() {
-        let ms = 1e3 * (prof.secs[i] - prof0.secs[i]) / n;
+        let dt = prof.secs[i] - prof0.secs[i];
+        let gf = (prof.flops[i] - prof0.flops[i]) as f64 / n / 1e9;
+        let rate = if dt > 0.0 { gf * n / dt } else { 0.0 };
         println!(
-            "  {p:<32} {ms:7.3}  {:5.1}%",
-            100.0 * (prof.secs[i] - prof0.secs[i]) / total.max(1e-12)
+            "  {p:<32} {:7.3}  {:5.1}%  {gf:6.3} GFLOP  {rate:6.1} GFLOP/s",
+            1e3 * dt / n,
+            100.0 * dt / total.max(1e-12)
         );
     }
     println!(
