@@ -20,6 +20,11 @@ fn main() {
         (256, 1792, 256, true, false),
         (768, 256, 256, false, false),
         (896, 256, 256, false, false),
+        (15, 1792, 256, true, false),
+        (1792, 15, 256, false, false),
+        (512, 256, 15, false, true),
+        (256, 768, 256, true, false),
+        (768, 256, 256, false, true),
     ];
     for (m, k, n, ta, tb) in shapes {
         let a = vec![0.5f32; m * k];
