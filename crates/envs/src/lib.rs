@@ -12,6 +12,7 @@ mod env;
 pub mod expert;
 pub mod gymref;
 pub mod models;
+pub mod np_random;
 pub mod numpy;
 mod registry;
 pub mod sim;

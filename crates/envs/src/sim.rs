@@ -5,14 +5,14 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use mujoco_sys::{Data, Model};
-use rand::SeedableRng;
 use rand_pcg::Pcg64;
 
 use crate::env::{Env, EnvError, EnvSnapshot, RewardComponents, Step, check_action, check_state};
-use crate::numpy;
+use crate::{np_random, numpy};
 
 /// The seed used when `reset(None)` is called before any seeded reset (Gymnasium would draw one
-/// from the OS; we stay deterministic).
+/// from the OS; we stay deterministic). A seeded reset draws exactly Gymnasium's noise: the
+/// RNG is NumPy's `default_rng(seed)` stream ([`np_random`]).
 pub const DEFAULT_SEED: u64 = 0;
 
 /// Gymnasium's time limit for all four tasks.
@@ -47,25 +47,18 @@ pub trait Task: Send + 'static {
     fn reset_noise(&self, rng: &mut Pcg64, qpos: &mut [f64], qvel: &mut [f64]);
 }
 
-/// A uniform draw in [0, 1) from the top 53 bits (NumPy's `random()` construction).
-pub fn unit(rng: &mut Pcg64) -> f64 {
-    use rand::Rng;
-    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-}
-
-/// `x += U(low, high)` elementwise, `low + (high - low)·u` as NumPy's `uniform`.
+/// `x += U(low, high)` elementwise, drawn as NumPy's `Generator.uniform`:
+/// `low + (high − low)·random()`.
 pub fn add_uniform(rng: &mut Pcg64, x: &mut [f64], low: f64, high: f64) {
     for v in x {
-        *v += low + (high - low) * unit(rng);
+        *v += low + (high - low) * np_random::random(rng);
     }
 }
 
-/// `x += scale · N(0, 1)` elementwise.
+/// `x += scale · N(0, 1)` elementwise, drawn as NumPy's `Generator.standard_normal`.
 pub fn add_normal(rng: &mut Pcg64, x: &mut [f64], scale: f64) {
-    use rand_distr::{Distribution, StandardNormal};
     for v in x {
-        let n: f64 = StandardNormal.sample(rng);
-        *v += scale * n;
+        *v += scale * np_random::standard_normal(rng);
     }
 }
 
@@ -126,7 +119,7 @@ impl<T: Task> MujocoEnv<T> {
             high,
             obs_dim,
             terminate_when_unhealthy,
-            rng: Pcg64::seed_from_u64(DEFAULT_SEED),
+            rng: np_random::pcg64(DEFAULT_SEED),
             elapsed: 0,
         };
         let (q, v) = (env.init_qpos.clone(), env.init_qvel.clone());
@@ -251,7 +244,7 @@ impl<T: Task> Env for MujocoEnv<T> {
     /// model's reference configuration.
     fn reset(&mut self, seed: Option<u64>) -> Vec<f64> {
         if let Some(seed) = seed {
-            self.rng = Pcg64::seed_from_u64(seed);
+            self.rng = np_random::pcg64(seed);
         }
         let mut q = std::mem::take(&mut self.qpos_buf);
         let mut v = std::mem::take(&mut self.qvel_buf);
