@@ -102,7 +102,10 @@ pub fn random(rng: &mut Pcg64) -> f64 {
     (rng.next_u64() >> 11) as f64 * (1.0 / 9_007_199_254_740_992.0)
 }
 
+// NumPy's literals, verbatim (they round to the same doubles).
+#[allow(clippy::excessive_precision)]
 const ZIGGURAT_NOR_R: f64 = 3.654_152_885_361_008_796_351_947_251_8;
+#[allow(clippy::excessive_precision)]
 const ZIGGURAT_NOR_INV_R: f64 = 0.273_661_237_329_758_272_033_382_475_96;
 
 /// `Generator.standard_normal()`: NumPy's ziggurat (`random_standard_normal`).
