@@ -264,8 +264,14 @@ pub fn env_for(t: &Trajectory) -> Result<(&'static str, EnvOptions), String> {
 }
 
 /// Replays `t`'s actions in our env from its reset state (`qpos_init`/`qvel_init` when present,
-/// else the post-reset `qpos`/`qvel`) and returns our trajectory in the same schema. Like the
-/// oracle it stops after a step that terminates or truncates.
+/// else the post-reset `qpos`/`qvel`) and returns our trajectory in the same schema.
+///
+/// * If `t` has steps, exactly that many actions are replayed (so an oracle run with
+///   `--ignore-done` is followed past termination); without steps, the replay stops after the
+///   first step that terminates or truncates, as Gymnasium's users do.
+/// * `action_dtype: "float32"` rounds each action to f32 first, as the oracle does. The physics
+///   is then identical; the ctrl cost is not: Gymnasium squares and sums float32 actions in
+///   float32, our envs work in f64 (about 1e-8 relative in the ctrl cost).
 pub fn replay(t: &Trajectory, path: &str) -> Result<Trajectory, TrajectoryError> {
     let invalid = |reason: String| TrajectoryError::Invalid {
         path: path.to_string(),
@@ -276,6 +282,15 @@ pub fn replay(t: &Trajectory, path: &str) -> Result<Trajectory, TrajectoryError>
         source,
     };
     let (base, opts) = env_for(t).map_err(invalid)?;
+    let f32_actions = match t.action_dtype.as_deref() {
+        None | Some("float64") => false,
+        Some("float32") => true,
+        Some(other) => {
+            return Err(invalid(format!(
+                "action_dtype {other:?} is not float64 or float32"
+            )));
+        }
+    };
     let mut env = make(base, &opts).map_err(env_err)?;
     let qpos0 = t.reset.qpos_init.as_ref().unwrap_or(&t.reset.qpos);
     let qvel0 = t.reset.qvel_init.as_ref().unwrap_or(&t.reset.qvel);
@@ -295,10 +310,22 @@ pub fn replay(t: &Trajectory, path: &str) -> Result<Trajectory, TrajectoryError>
         info: None,
     };
     out.obs_dim = Some(env.obs_dim());
-    out.steps = Vec::with_capacity(t.actions.len());
+    let follow_steps = !t.steps.is_empty();
+    let n = if follow_steps {
+        t.steps.len().min(t.actions.len())
+    } else {
+        t.actions.len()
+    };
+    out.steps = Vec::with_capacity(n);
     let mut step = Step::default();
-    for a in &t.actions {
-        env.step_into(a, &mut step).map_err(env_err)?;
+    let mut action = Vec::new();
+    for a in &t.actions[..n] {
+        action.clear();
+        action.extend(
+            a.iter()
+                .map(|&x| if f32_actions { f64::from(x as f32) } else { x }),
+        );
+        env.step_into(&action, &mut step).map_err(env_err)?;
         out.steps.push(StepRecord {
             obs: step.obs.clone(),
             reward: step.reward,
@@ -310,7 +337,7 @@ pub fn replay(t: &Trajectory, path: &str) -> Result<Trajectory, TrajectoryError>
             warnings: Some(step.warnings),
             info: None,
         });
-        if step.terminated || step.truncated {
+        if !follow_steps && (step.terminated || step.truncated) {
             break;
         }
     }
