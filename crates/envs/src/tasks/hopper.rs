@@ -16,8 +16,8 @@ pub const FRAME_SKIP: usize = 4;
 
 pub struct Hopper;
 
-/// The health rule Hopper and Walker2d share the shape of: height and angle windows.
-pub(crate) fn planar_healthy_state(data: &Data) -> bool {
+/// Hopper's state window: every entry of (qpos[2..], qvel) strictly inside (−100, 100).
+fn healthy_state(data: &Data) -> bool {
     let state = data.qpos()[2..].iter().chain(data.qvel());
     state.into_iter().all(|&s| -100.0 < s && s < 100.0)
 }
@@ -38,7 +38,7 @@ impl Task for Hopper {
         let (z, angle) = (q[1], q[2]);
         let healthy_z = 0.7 < z && z < f64::INFINITY;
         let healthy_angle = -0.2 < angle && angle < 0.2;
-        Some(planar_healthy_state(data) && healthy_z && healthy_angle)
+        Some(healthy_state(data) && healthy_z && healthy_angle)
     }
     fn ctrl_cost_weight(&self) -> f64 {
         1e-3
