@@ -220,12 +220,17 @@ fn main() -> Result<(), String> {
                 .collect()
         });
         let wall = t.elapsed().as_secs_f64();
+        let mut cpu_total = 0.0;
         for r in results {
-            r?;
+            cpu_total += n / r?.0.cpu;
         }
         let total = n * args.threads as f64 / wall;
         println!("threads={} env_steps_per_s_total={total:.0}", args.threads);
         println!("scaling={:.2}", total / env_rate);
+        // Each thread's rate over its own CPU time, summed: what T free cores would deliver if
+        // the threads do not slow each other down (no locks, no shared writes).
+        println!("cpu_env_steps_per_s_total={cpu_total:.0}");
+        println!("cpu_scaling={:.2}", cpu_total / (n / best_env.cpu));
     }
     Ok(())
 }
