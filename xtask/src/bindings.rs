@@ -24,10 +24,22 @@ const FUNCTIONS: &[&str] = &[
 ];
 
 /// Types used directly by the safe layer; bindgen pulls in what they reference.
-const TYPES: &[&str] = &["mjModel", "mjData", "mjtNum", "mjtObj", "mjVFS", "mjtWarning"];
+const TYPES: &[&str] = &[
+    "mjModel",
+    "mjData",
+    "mjtNum",
+    "mjtObj",
+    "mjVFS",
+    "mjtWarning",
+];
 
 /// Globals: the header's version and MuJoCo's user error/warning hooks.
-const VARS: &[&str] = &["mjVERSION_HEADER", "mju_user_error", "mju_user_warning", "mjNWARNING"];
+const VARS: &[&str] = &[
+    "mjVERSION_HEADER",
+    "mju_user_error",
+    "mju_user_warning",
+    "mjNWARNING",
+];
 
 /// Runs bindgen over `header_dir/mujoco/mujoco.h` (e.g. `/usr/include`) and writes `out`.
 pub fn generate(header_dir: &Path, out: &Path) -> Result<(), String> {
