@@ -64,7 +64,7 @@ pub fn take_last_warning() -> Option<String> {
     LAST_WARNING.with(|w| w.borrow_mut().take())
 }
 
-/// Runs an FFI call, converting a MuJoCo error (an unwind from [`on_error`]) into
+/// Runs an FFI call, converting a MuJoCo error (an unwind from the error hook) into
 /// [`MjError::Fatal`]. Other panics continue to unwind.
 pub fn guard<T>(during: &'static str, f: impl FnOnce() -> T) -> Result<T, MjError> {
     match catch_unwind(AssertUnwindSafe(f)) {

@@ -1,12 +1,12 @@
 //! Ant-v4: walk forward on four legs without flipping or jumping.
 //!
-//! * obs = qpos[2..15] (13: height, quaternion w x y z, 8 joints) ++ qvel (14) — 27 dims — and,
+//! * obs = `qpos[2..15]` (13: height, quaternion w x y z, 8 joints) ++ qvel (14) — 27 dims — and,
 //!   with contact forces (the default here, the v2 layout the expert data uses),
 //!   ++ clip(cfrc_ext, −1, 1) of all 14 bodies, world included (84) — 111 dims.
 //! * reward = Δx_torso/dt + 1·[healthy or terminate_when_unhealthy] − 0.5·Σa²
 //!   (− 5e-4·Σ clip(cfrc_ext, −1, 1)² with contact forces). x_torso is the torso's `xpos`, read
 //!   straight after stepping (from the last forward evaluation inside `mj_step`).
-//! * healthy ⇔ all of (qpos, qvel) finite and 0.2 ≤ qpos[2] ≤ 1.0 (inclusive)
+//! * healthy ⇔ all of (qpos, qvel) finite and 0.2 ≤ `qpos[2]` ≤ 1.0 (inclusive)
 //! * reset noise U(−0.1, 0.1) on all 15 qpos (quaternion included; `mj_forward` normalises it),
 //!   0.1·N(0, 1) on qvel.
 

@@ -1,6 +1,6 @@
 //! HalfCheetah-v4: run forward; never terminates.
 //!
-//! * obs (17) = qpos[1..9] ++ qvel (not clipped)
+//! * obs (17) = `qpos[1..9]` ++ qvel (not clipped)
 //! * reward = Δx/dt − 0.1·Σa²
 //! * reset noise U(−0.1, 0.1) on qpos, 0.1·N(0, 1) on qvel.
 

@@ -1,9 +1,9 @@
 //! Hopper-v4: hop forward on one leg without falling.
 //!
-//! * obs (11) = qpos[1..6] (height, torso angle, thigh, leg, foot) ++ clip(qvel, −10, 10)
+//! * obs (11) = `qpos[1..6]` (height, torso angle, thigh, leg, foot) ++ clip(qvel, −10, 10)
 //! * reward = Δx/dt + 1·[healthy or terminate_when_unhealthy] − 1e-3·Σa²
-//! * healthy ⇔ all(−100 < s < 100) for s = (qpos[2..], qvel) (unclipped), qpos[1] > 0.7 and
-//!   −0.2 < qpos[2] < 0.2 (all strict)
+//! * healthy ⇔ all(−100 < s < 100) for s = (`qpos[2..]`, qvel) (unclipped), `qpos[1]` > 0.7 and
+//!   −0.2 < `qpos[2]` < 0.2 (all strict)
 //! * reset noise U(−0.005, 0.005) on every qpos, then every qvel.
 
 use mujoco_sys::{Data, Model};

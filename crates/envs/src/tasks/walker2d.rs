@@ -1,8 +1,8 @@
 //! Walker2d-v4: walk forward on two legs without falling.
 //!
-//! * obs (17) = qpos[1..9] ++ clip(qvel, −10, 10)
+//! * obs (17) = `qpos[1..9]` ++ clip(qvel, −10, 10)
 //! * reward = Δx/dt + 1·[healthy or terminate_when_unhealthy] − 1e-3·Σa²
-//! * healthy ⇔ 0.8 < qpos[1] < 2.0 and −1 < qpos[2] < 1 (strict)
+//! * healthy ⇔ 0.8 < `qpos[1]` < 2.0 and −1 < `qpos[2]` < 1 (strict)
 //! * reset noise U(−0.005, 0.005) on every qpos, then every qvel.
 
 use mujoco_sys::{Data, Model};
