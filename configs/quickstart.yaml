@@ -1,5 +1,6 @@
 # Quick start: SparseDice on Hopper from 10 expert trajectories thinned to every 20th step
-# (about 500 examples), 1e4 env steps (about 45k updates). A few minutes on one core.
+# (about 500 examples), 1e4 env steps (45k updates) with 64-unit networks (the reference uses
+# 256: `--set learner.hidden=256`, about 10x slower per update). A few minutes on one core.
 #   cargo xtask fetch-demos --env Hopper
 #   cargo run -p trainer -- configs/quickstart.yaml
 # Writes runs/quickstart-s0/ (metrics.csv, policy.json, ...); rerunning resumes or, once
@@ -16,3 +17,5 @@ start_training: 1000
 eval_interval: 1000
 eval_episodes: 10
 checkpoint_interval: 5000
+learner:
+  hidden: 64

@@ -69,7 +69,10 @@ fn smoke(env: &str, obs_dim: u64) {
     let steps: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
     assert_eq!(steps, ["0", "100", "200", "300"], "{env}");
     let last = &rows[3];
-    assert_eq!(last[1], "402", "{env}: 2 updates per step from step 100 (inclusive)");
+    assert_eq!(
+        last[1], "402",
+        "{env}: 2 updates per step from step 100 (inclusive)"
+    );
     for (i, col) in header.iter().enumerate() {
         if col != "train_return_mean" {
             assert!(

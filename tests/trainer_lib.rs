@@ -337,12 +337,30 @@ fn shipped_configs_parse_and_validate() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "yaml") {
             let cfg = Config::load(&path).unwrap_or_else(|e| panic!("{e}"));
-            assert_eq!(cfg.demos_path().parent().unwrap(), Path::new("data/demos"), "{}", path.display());
+            assert_eq!(
+                cfg.demos_path().parent().unwrap(),
+                Path::new("data/demos"),
+                "{}",
+                path.display()
+            );
             n += 1;
         }
     }
     assert_eq!(n, 13, "4 envs x 3 algorithms + quickstart");
     let hopper = Config::load(&dir.join("hopper-sparsedice.yaml")).unwrap();
-    assert_eq!((hopper.max_env_steps, hopper.updates_per_step, hopper.random_steps), (100_000, 5, 2000));
-    assert_eq!(hopper.sampler, trainer::SamplerConfig::Periodic { t: 20, offset: trainer::OffsetConfig::Fixed(0) });
+    assert_eq!(
+        (
+            hopper.max_env_steps,
+            hopper.updates_per_step,
+            hopper.random_steps
+        ),
+        (100_000, 5, 2000)
+    );
+    assert_eq!(
+        hopper.sampler,
+        trainer::SamplerConfig::Periodic {
+            t: 20,
+            offset: trainer::OffsetConfig::Fixed(0)
+        }
+    );
 }

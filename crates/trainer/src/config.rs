@@ -226,6 +226,38 @@ impl Config {
         Config::from_yaml(&text, &path.display().to_string())
     }
 
+    /// Read a YAML file and apply `KEY=VALUE` overrides (dotted keys, YAML values), e.g.
+    /// `sampler.t=100`, `learner.weights.bc=0`, `seed=3`. The file is parsed first on its own,
+    /// so its errors keep their line and column.
+    pub fn load_with_overrides(path: &Path, overrides: &[String]) -> Result<Config> {
+        let cfg = Config::load(path)?;
+        if overrides.is_empty() {
+            return Ok(cfg);
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+        let mut root: serde_norway::Value =
+            serde_norway::from_str(&text).map_err(|e| TrainError::Config {
+                path: path.display().to_string(),
+                message: yaml_message(&e),
+            })?;
+        if root.is_null() {
+            root = serde_norway::Value::Mapping(Default::default());
+        }
+        for ov in overrides {
+            apply_override(&mut root, ov)?;
+        }
+        let cfg: Config = serde_norway::from_value(root).map_err(|e| TrainError::Config {
+            path: format!(
+                "{} with --set {}",
+                path.display(),
+                overrides.join(" --set ")
+            ),
+            message: e.to_string(),
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
     /// The resolved config as YAML (every key, defaults filled in).
     pub fn to_yaml(&self) -> Result<String> {
         serde_norway::to_string(self).map_err(|e| TrainError::Config {
@@ -311,6 +343,44 @@ impl Config {
             _ => Ok(()),
         }
     }
+}
+
+/// Set `a.b.c=value` inside a YAML mapping, creating intermediate mappings.
+fn apply_override(root: &mut serde_norway::Value, ov: &str) -> Result<()> {
+    use serde_norway::Value;
+    let bad = |message: String| TrainError::Config {
+        path: format!("--set {ov}"),
+        message,
+    };
+    let (key, raw) = ov
+        .split_once('=')
+        .ok_or_else(|| bad("expected KEY=VALUE".into()))?;
+    let value: Value = serde_norway::from_str(raw).map_err(|e| bad(format!("value: {e}")))?;
+    let parts: Vec<&str> = key.trim().split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(bad(format!("bad key `{key}`")));
+    }
+    let mut node = root;
+    for (i, part) in parts.iter().enumerate() {
+        if node.is_null() {
+            *node = Value::Mapping(Default::default());
+        }
+        let map = node
+            .as_mapping_mut()
+            .ok_or_else(|| bad(format!("`{}` is not a mapping", parts[..i].join("."))))?;
+        let k = Value::String((*part).to_string());
+        if i + 1 == parts.len() {
+            map.insert(k, value);
+            return Ok(());
+        }
+        if !map.contains_key(&k) {
+            map.insert(k.clone(), Value::Null);
+        }
+        node = map
+            .get_mut(&k)
+            .ok_or_else(|| bad(format!("bad key `{key}`")))?;
+    }
+    Ok(())
 }
 
 /// The config-file name of an algorithm.
@@ -414,6 +484,42 @@ mod tests {
         let back = Config::from_yaml(&c.to_yaml().unwrap(), "resolved").unwrap();
         assert_eq!(back.to_yaml().unwrap(), c.to_yaml().unwrap());
         assert_eq!(back.seed, 7);
+    }
+
+    #[test]
+    fn overrides_apply_nested_and_are_checked() {
+        let dir = std::env::temp_dir().join(format!("cfg-ov-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("c.yaml");
+        std::fs::write(&p, "env: Hopper\nsampler: {kind: periodic, t: 20}\n").unwrap();
+        let ov = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let c = Config::load_with_overrides(
+            &p,
+            &ov(&["sampler.t=100", "learner.weights.bc=0", "seed=4"]),
+        )
+        .unwrap();
+        assert_eq!(
+            c.sampler,
+            SamplerConfig::Periodic {
+                t: 100,
+                offset: OffsetConfig::Fixed(0)
+            }
+        );
+        assert_eq!(c.learner.weights.bc, 0.0);
+        assert_eq!(c.seed, 4);
+        let e = Config::load_with_overrides(&p, &ov(&["learner.nope=1"]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("nope"), "{e}");
+        let e = Config::load_with_overrides(&p, &ov(&["seed"]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("KEY=VALUE"), "{e}");
+        let e = Config::load_with_overrides(&p, &ov(&["env.x=1"]))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a mapping"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

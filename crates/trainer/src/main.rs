@@ -33,6 +33,9 @@ struct TrainArgs {
     /// YAML config file (see docs/trainer.md).
     #[arg(required = true)]
     config: Option<PathBuf>,
+    /// Override any config key: `--set sampler.t=100 --set learner.weights.bc=0` (YAML values).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
     /// Override `seed`.
     #[arg(long)]
     seed: Option<u64>,
@@ -83,7 +86,7 @@ fn run_train(a: TrainArgs) -> Result<i32, TrainError> {
     let Some(path) = a.config else {
         return Ok(exit_code::USAGE);
     };
-    let mut cfg = Config::load(&path)?;
+    let mut cfg = Config::load_with_overrides(&path, &a.set)?;
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
@@ -100,6 +103,7 @@ fn run_train(a: TrainArgs) -> Result<i32, TrainError> {
         config_path: Some(path),
         run_dir: a.run_dir,
         progress: !a.quiet,
+        log: true,
         handle_signals: true,
         stop_after_env_steps: a.stop_after_env_steps,
         inject_nan_at_update: a.inject_nan_at_update,
@@ -182,10 +186,14 @@ fn main() -> ExitCode {
     let code = match result {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("error: {e}");
+            let msg = e.to_string();
+            eprintln!("error: {msg}");
             let mut src = std::error::Error::source(&e);
             while let Some(s) = src {
-                eprintln!("  caused by: {s}");
+                let text = s.to_string();
+                if !msg.contains(&text) {
+                    eprintln!("  caused by: {text}");
+                }
                 src = s.source();
             }
             e.exit_code()

@@ -44,6 +44,8 @@ pub struct TrainOptions {
     pub run_dir: Option<PathBuf>,
     /// Show the progress bar (stderr).
     pub progress: bool,
+    /// Without the bar: one line per evaluation on stderr.
+    pub log: bool,
     /// Install SIGINT/SIGTERM handlers.
     pub handle_signals: bool,
     /// Test hook: behave as if interrupted once this many env steps are done.
@@ -99,6 +101,7 @@ struct Run {
     last_checkpoint: String,
     session_start: Instant,
     session_wall_base: f64,
+    log: bool,
 }
 
 impl Run {
@@ -233,7 +236,9 @@ impl Run {
             row.updates_per_s
         );
         if pb.is_hidden() {
-            eprintln!("{msg}");
+            if self.log {
+                eprintln!("{msg}");
+            }
         } else {
             pb.set_message(format!("eval {ret:.1} | {:.0} upd/s", row.updates_per_s));
             pb.println(msg);
@@ -353,6 +358,7 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
         last_checkpoint,
         session_start: Instant::now(),
         session_wall_base,
+        log: opts.log,
     };
     if opts.handle_signals {
         signals::install();
@@ -461,7 +467,8 @@ fn run_loop<'s>(
         pb.set_position(t);
 
         let eval_due = t.is_multiple_of(cfg.eval_interval) || t == cfg.max_env_steps;
-        let checkpoint_due = cfg.checkpoint_interval > 0 && t.is_multiple_of(cfg.checkpoint_interval)
+        let checkpoint_due = cfg.checkpoint_interval > 0
+            && t.is_multiple_of(cfg.checkpoint_interval)
             || t == cfg.max_env_steps;
         if eval_due {
             if let Some(p) = pending.take() {
