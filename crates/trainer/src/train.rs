@@ -621,6 +621,8 @@ fn write_meta(dir: &RunDir, cfg: &Config, env: &dyn Env, expert: &ExpertData) ->
             "demos": env!("CARGO_PKG_VERSION"),
         },
         "git_revision": rundir::GIT_REVISION,
+        "rustc": env!("SPARSEDICE_RUSTC_VERSION"),
+        "mujoco_version": mujoco_sys::library_version(),
         "seed": cfg.seed,
         "env": cfg.env,
         "env_id": env.id(),
