@@ -99,9 +99,26 @@ fn run_train(a: TrainArgs) -> Result<i32, TrainError> {
     if let Some(d) = a.out_dir {
         cfg.out_dir = d;
     }
+    // Overrides name the default run directory, so a sweep's runs do not collide:
+    // runs/hopper-sparsedice-sampler.t=100-s0.
+    let run_dir = a.run_dir.or_else(|| {
+        (!a.set.is_empty() && cfg.run_dir.is_none()).then(|| {
+            let stem = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let tag: String = a
+                .set
+                .join(",")
+                .chars()
+                .map(|c| if c == '/' || c == ' ' { '_' } else { c })
+                .collect();
+            cfg.out_dir.join(format!("{stem}-{tag}-s{}", cfg.seed))
+        })
+    });
     let opts = TrainOptions {
         config_path: Some(path),
-        run_dir: a.run_dir,
+        run_dir,
         progress: !a.quiet,
         log: true,
         handle_signals: true,

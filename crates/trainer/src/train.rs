@@ -465,6 +465,12 @@ fn run_loop<'s>(
             }
         }
         pb.set_position(t);
+        // Write an evaluation's row as soon as it is done (checkpoints wait for it anyway).
+        if pending.as_ref().is_some_and(|p| p.handle.is_finished())
+            && let Some(p) = pending.take()
+        {
+            last_return = run.finish_eval(p, &mut eval_env, pb)?;
+        }
 
         let eval_due = t.is_multiple_of(cfg.eval_interval) || t == cfg.max_env_steps;
         let checkpoint_due = cfg.checkpoint_interval > 0
