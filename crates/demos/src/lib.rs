@@ -18,13 +18,14 @@
 mod error;
 mod expert;
 pub mod manifest;
+mod npy;
 mod npz;
 mod sampler;
 mod trajectory;
 
 pub use error::DemoError;
 pub use expert::{ExpertArrays, ExpertSet, Normalizer};
-pub use npz::{read_npz, write_npz};
+pub use npz::{read_npz, read_npz_from, write_npz};
 pub use sampler::{
     CHOOSE_STREAM, KEEP_STREAM, Offset, Sampler, Selection, below, choose_indices,
     choose_trajectories, diversity, rng, select, subsample, unit,
