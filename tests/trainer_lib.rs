@@ -364,3 +364,25 @@ fn shipped_configs_parse_and_validate() {
         }
     );
 }
+
+#[test]
+fn normalization_from_kept_examples_or_dense_trajectories() {
+    let dir = scratch("norm");
+    let mut cfg = point_config(&dir, "sparsedice");
+    let env = sparsedice_tests::PointEnv::new();
+    let kept = trainer::expert::load(&cfg, &env).unwrap();
+    cfg.normalize_with = trainer::NormStats::Dense;
+    let dense = trainer::expert::load(&cfg, &env).unwrap();
+    let spec = demos::EnvSpec::new("Point", 2, 2, sparsedice_tests::PointEnv::LIMIT);
+    let all = demos::read_npz(&dir.join("point.npz"), &spec).unwrap();
+    let chosen = demos::choose_trajectories(&all, 8, 3).unwrap();
+    assert_eq!(
+        dense.normalizer,
+        demos::Normalizer::from_trajectories(&chosen).unwrap()
+    );
+    assert_ne!(kept.normalizer, dense.normalizer);
+    // Same examples either way; only their normalization differs.
+    assert_eq!(kept.examples, dense.examples);
+    assert_eq!(kept.a, dense.a);
+    assert_eq!(kept.s.len(), dense.s.len());
+}

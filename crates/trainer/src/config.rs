@@ -90,6 +90,17 @@ impl<'de> Deserialize<'de> for OffsetConfig {
     }
 }
 
+/// Which states the observation statistics (shift = −mean, scale = 1/(std + 1e-3)) come from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NormStats {
+    /// The kept (sparse) examples: only what the learner is given.
+    #[default]
+    Kept,
+    /// Every state of the chosen dense trajectories (the reference's choice).
+    Dense,
+}
+
 /// Options passed to the environment constructor.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -131,6 +142,8 @@ pub struct Config {
     #[serde(deserialize_with = "count::usize")]
     pub num_trajectories: usize,
     pub sampler: SamplerConfig,
+    /// Observation statistics from the kept examples (`kept`) or the dense trajectories (`dense`).
+    pub normalize_with: NormStats,
     /// Total environment steps (for `bc`: loop iterations, no env interaction).
     #[serde(deserialize_with = "count::u64")]
     pub max_env_steps: u64,
@@ -183,6 +196,7 @@ impl Default for Config {
             demos_dir: PathBuf::from("data/demos"),
             num_trajectories: 10,
             sampler: SamplerConfig::Dense,
+            normalize_with: NormStats::Kept,
             max_env_steps: 100_000,
             updates_per_step: 5,
             random_steps: 2000,

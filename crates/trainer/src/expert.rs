@@ -2,7 +2,7 @@
 //! thin them with the configured sampler, normalize with the expert statistics and add the
 //! absorbing indicator (spec: valuedice.md "Training loop", sparsedice.md §3.1).
 
-use crate::config::{Config, OffsetConfig, SamplerConfig};
+use crate::config::{Config, NormStats, OffsetConfig, SamplerConfig};
 use crate::error::{Result, TrainError};
 use demos::{EnvSpec, Normalizer, Offset, Sampler};
 use rand::{Rng, RngExt};
@@ -166,16 +166,24 @@ pub fn load(cfg: &Config, env: &dyn envs::Env) -> Result<ExpertData> {
             ),
         });
     }
-    let set = match plan(&cfg.sampler) {
+    let (chosen, set) = match plan(&cfg.sampler) {
         Plan::Diversity(budget) => {
-            demos::diversity(&trajs, cfg.num_trajectories, budget, cfg.seed)?.1
+            let (idx, set) = demos::diversity(&trajs, cfg.num_trajectories, budget, cfg.seed)?;
+            (
+                idx.iter().map(|&i| trajs[i].clone()).collect::<Vec<_>>(),
+                set,
+            )
         }
         Plan::Subsample(sampler) => {
             let chosen = demos::choose_trajectories(&trajs, cfg.num_trajectories, cfg.seed)?;
-            demos::subsample(&chosen, &sampler, cfg.seed)?
+            let set = demos::subsample(&chosen, &sampler, cfg.seed)?;
+            (chosen, set)
         }
     };
-    let normalizer = set.normalizer()?;
+    let normalizer = match cfg.normalize_with {
+        NormStats::Kept => set.normalizer()?,
+        NormStats::Dense => Normalizer::from_trajectories(&chosen)?,
+    };
     let arrays = set.to_training(&normalizer)?;
     Ok(ExpertData {
         path,

@@ -25,7 +25,7 @@ pub mod signals;
 pub mod train;
 
 pub use checkpoint::{Checkpoint, LoopState};
-pub use config::{Config, EnvConfig, OffsetConfig, SamplerConfig};
+pub use config::{Config, EnvConfig, NormStats, OffsetConfig, SamplerConfig};
 pub use error::{Result, TrainError, exit_code};
 pub use policy::{PolicyFile, Rollouts};
 pub use registry::EnvRegistry;
