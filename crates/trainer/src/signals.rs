@@ -7,12 +7,16 @@ use std::sync::atomic::{AtomicI32, Ordering};
 static RECEIVED: AtomicI32 = AtomicI32::new(0);
 
 extern "C" fn on_signal(sig: libc::c_int) {
-    // Only async-signal-safe work here: one atomic store.
-    RECEIVED.store(sig, Ordering::SeqCst);
+    // Only async-signal-safe work here: an atomic swap, and `_exit` on a second signal (the
+    // user insists; checkpoints are written atomically, so the previous one stays valid).
+    if RECEIVED.swap(sig, Ordering::SeqCst) != 0 {
+        // SAFETY: `_exit` is async-signal-safe.
+        unsafe { libc::_exit(crate::exit_code::INTERRUPTED) };
+    }
 }
 
-/// Install the handlers (idempotent). A second Ctrl-C while shutting down is ignored: the
-/// checkpoint is being written.
+/// Install the handlers (idempotent). The first SIGINT/SIGTERM asks the loop to checkpoint and
+/// stop; a second one exits at once.
 pub fn install() {
     let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
     // SAFETY: `on_signal` is async-signal-safe (a single atomic store) and has the C ABI

@@ -361,6 +361,8 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
         log: opts.log,
     };
     if opts.handle_signals {
+        // A signal that stopped an earlier run in this process does not stop this one.
+        signals::clear();
         signals::install();
     }
     run.dir.write_status(
