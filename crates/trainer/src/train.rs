@@ -611,7 +611,7 @@ fn progress_bar(show: bool, len: u64, pos: u64) -> ProgressBar {
     }
     let pb = ProgressBar::new(len);
     if let Ok(style) = ProgressStyle::with_template(
-        "{elapsed_precise} [{bar:30}] {pos}/{len} env steps ({per_sec}, eta {eta}) {msg}",
+        "{elapsed_precise} [{bar:30}] {pos}/{len} env steps (eta {eta}) {msg}",
     ) {
         pb.set_style(style.progress_chars("=> "));
     }
