@@ -337,12 +337,52 @@ fn shipped_configs_parse_and_validate() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "yaml") {
             let cfg = Config::load(&path).unwrap_or_else(|e| panic!("{e}"));
-            assert_eq!(cfg.demos_path().parent().unwrap(), Path::new("data/demos"), "{}", path.display());
+            assert_eq!(
+                cfg.demos_path().parent().unwrap(),
+                Path::new("data/demos"),
+                "{}",
+                path.display()
+            );
             n += 1;
         }
     }
     assert_eq!(n, 13, "4 envs x 3 algorithms + quickstart");
     let hopper = Config::load(&dir.join("hopper-sparsedice.yaml")).unwrap();
-    assert_eq!((hopper.max_env_steps, hopper.updates_per_step, hopper.random_steps), (100_000, 5, 2000));
-    assert_eq!(hopper.sampler, trainer::SamplerConfig::Periodic { t: 20, offset: trainer::OffsetConfig::Fixed(0) });
+    assert_eq!(
+        (
+            hopper.max_env_steps,
+            hopper.updates_per_step,
+            hopper.random_steps
+        ),
+        (100_000, 5, 2000)
+    );
+    assert_eq!(
+        hopper.sampler,
+        trainer::SamplerConfig::Periodic {
+            t: 20,
+            offset: trainer::OffsetConfig::Fixed(0)
+        }
+    );
+}
+
+#[test]
+fn normalization_from_kept_examples_or_dense_trajectories() {
+    let dir = scratch("norm");
+    let mut cfg = point_config(&dir, "sparsedice");
+    let env = sparsedice_tests::PointEnv::new();
+    let kept = trainer::expert::load(&cfg, &env).unwrap();
+    cfg.normalize_with = trainer::NormStats::Dense;
+    let dense = trainer::expert::load(&cfg, &env).unwrap();
+    let spec = demos::EnvSpec::new("Point", 2, 2, sparsedice_tests::PointEnv::LIMIT);
+    let all = demos::read_npz(&dir.join("point.npz"), &spec).unwrap();
+    let chosen = demos::choose_trajectories(&all, 8, 3).unwrap();
+    assert_eq!(
+        dense.normalizer,
+        demos::Normalizer::from_trajectories(&chosen).unwrap()
+    );
+    assert_ne!(kept.normalizer, dense.normalizer);
+    // Same examples either way; only their normalization differs.
+    assert_eq!(kept.examples, dense.examples);
+    assert_eq!(kept.a, dense.a);
+    assert_eq!(kept.s.len(), dense.s.len());
 }

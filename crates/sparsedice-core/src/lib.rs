@@ -8,8 +8,12 @@
 //! Entry point: [`Learner`]. The exact math is in `valuedice.rs`, `sparsedice.rs`, `bc.rs`,
 //! and the stacked passes in `shard.rs`.
 
+// Index loops over rows/columns read like the equations they implement.
+#![allow(clippy::needless_range_loop)]
+
 pub mod actor;
 pub mod bc;
+pub mod bn;
 pub mod case;
 pub mod config;
 pub mod engine;
@@ -20,6 +24,7 @@ pub mod nn;
 pub mod npz;
 pub mod optim;
 pub mod plan;
+pub mod prof;
 pub mod real;
 pub mod shard;
 pub mod sparsedice;

@@ -33,6 +33,9 @@ struct TrainArgs {
     /// YAML config file (see docs/trainer.md).
     #[arg(required = true)]
     config: Option<PathBuf>,
+    /// Override any config key: `--set sampler.t=100 --set learner.weights.bc=0` (YAML values).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
     /// Override `seed`.
     #[arg(long)]
     seed: Option<u64>,
@@ -83,7 +86,7 @@ fn run_train(a: TrainArgs) -> Result<i32, TrainError> {
     let Some(path) = a.config else {
         return Ok(exit_code::USAGE);
     };
-    let mut cfg = Config::load(&path)?;
+    let mut cfg = Config::load_with_overrides(&path, &a.set)?;
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
@@ -96,10 +99,28 @@ fn run_train(a: TrainArgs) -> Result<i32, TrainError> {
     if let Some(d) = a.out_dir {
         cfg.out_dir = d;
     }
+    // Overrides name the default run directory, so a sweep's runs do not collide:
+    // runs/hopper-sparsedice-sampler.t=100-s0.
+    let run_dir = a.run_dir.or_else(|| {
+        (!a.set.is_empty() && cfg.run_dir.is_none()).then(|| {
+            let stem = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let tag: String = a
+                .set
+                .join(",")
+                .chars()
+                .map(|c| if c == '/' || c == ' ' { '_' } else { c })
+                .collect();
+            cfg.out_dir.join(format!("{stem}-{tag}-s{}", cfg.seed))
+        })
+    });
     let opts = TrainOptions {
         config_path: Some(path),
-        run_dir: a.run_dir,
+        run_dir,
         progress: !a.quiet,
+        log: true,
         handle_signals: true,
         stop_after_env_steps: a.stop_after_env_steps,
         inject_nan_at_update: a.inject_nan_at_update,
@@ -182,10 +203,14 @@ fn main() -> ExitCode {
     let code = match result {
         Ok(c) => c,
         Err(e) => {
-            eprintln!("error: {e}");
+            let msg = e.to_string();
+            eprintln!("error: {msg}");
             let mut src = std::error::Error::source(&e);
             while let Some(s) = src {
-                eprintln!("  caused by: {s}");
+                let text = s.to_string();
+                if !msg.contains(&text) {
+                    eprintln!("  caused by: {text}");
+                }
                 src = s.source();
             }
             e.exit_code()

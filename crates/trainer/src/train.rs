@@ -44,6 +44,8 @@ pub struct TrainOptions {
     pub run_dir: Option<PathBuf>,
     /// Show the progress bar (stderr).
     pub progress: bool,
+    /// Without the bar: one line per evaluation on stderr.
+    pub log: bool,
     /// Install SIGINT/SIGTERM handlers.
     pub handle_signals: bool,
     /// Test hook: behave as if interrupted once this many env steps are done.
@@ -99,6 +101,7 @@ struct Run {
     last_checkpoint: String,
     session_start: Instant,
     session_wall_base: f64,
+    log: bool,
 }
 
 impl Run {
@@ -233,7 +236,9 @@ impl Run {
             row.updates_per_s
         );
         if pb.is_hidden() {
-            eprintln!("{msg}");
+            if self.log {
+                eprintln!("{msg}");
+            }
         } else {
             pb.set_message(format!("eval {ret:.1} | {:.0} upd/s", row.updates_per_s));
             pb.println(msg);
@@ -353,8 +358,11 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
         last_checkpoint,
         session_start: Instant::now(),
         session_wall_base,
+        log: opts.log,
     };
     if opts.handle_signals {
+        // A signal that stopped an earlier run in this process does not stop this one.
+        signals::clear();
         signals::install();
     }
     run.dir.write_status(
@@ -459,9 +467,16 @@ fn run_loop<'s>(
             }
         }
         pb.set_position(t);
+        // Write an evaluation's row as soon as it is done (checkpoints wait for it anyway).
+        if pending.as_ref().is_some_and(|p| p.handle.is_finished())
+            && let Some(p) = pending.take()
+        {
+            last_return = run.finish_eval(p, &mut eval_env, pb)?;
+        }
 
         let eval_due = t.is_multiple_of(cfg.eval_interval) || t == cfg.max_env_steps;
-        let checkpoint_due = cfg.checkpoint_interval > 0 && t.is_multiple_of(cfg.checkpoint_interval)
+        let checkpoint_due = cfg.checkpoint_interval > 0
+            && t.is_multiple_of(cfg.checkpoint_interval)
             || t == cfg.max_env_steps;
         if eval_due {
             if let Some(p) = pending.take() {
@@ -596,7 +611,7 @@ fn progress_bar(show: bool, len: u64, pos: u64) -> ProgressBar {
     }
     let pb = ProgressBar::new(len);
     if let Ok(style) = ProgressStyle::with_template(
-        "{elapsed_precise} [{bar:30}] {pos}/{len} env steps ({per_sec}, eta {eta}) {msg}",
+        "{elapsed_precise} [{bar:30}] {pos}/{len} env steps (eta {eta}) {msg}",
     ) {
         pb.set_style(style.progress_chars("=> "));
     }
@@ -614,6 +629,8 @@ fn write_meta(dir: &RunDir, cfg: &Config, env: &dyn Env, expert: &ExpertData) ->
             "demos": env!("CARGO_PKG_VERSION"),
         },
         "git_revision": rundir::GIT_REVISION,
+        "rustc": env!("SPARSEDICE_RUSTC_VERSION"),
+        "mujoco_version": mujoco_sys::library_version(),
         "seed": cfg.seed,
         "env": cfg.env,
         "env_id": env.id(),

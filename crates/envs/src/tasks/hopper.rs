@@ -1,9 +1,9 @@
 //! Hopper-v4: hop forward on one leg without falling.
 //!
-//! * obs (11) = qpos[1..6] (height, torso angle, thigh, leg, foot) ++ clip(qvel, −10, 10)
+//! * obs (11) = `qpos[1..6]` (height, torso angle, thigh, leg, foot) ++ clip(qvel, −10, 10)
 //! * reward = Δx/dt + 1·[healthy or terminate_when_unhealthy] − 1e-3·Σa²
-//! * healthy ⇔ all(−100 < s < 100) for s = (qpos[2..], qvel) (unclipped), qpos[1] > 0.7 and
-//!   −0.2 < qpos[2] < 0.2 (all strict)
+//! * healthy ⇔ all(−100 < s < 100) for s = (`qpos[2..]`, qvel) (unclipped), `qpos[1]` > 0.7 and
+//!   −0.2 < `qpos[2]` < 0.2 (all strict)
 //! * reset noise U(−0.005, 0.005) on every qpos, then every qvel.
 
 use mujoco_sys::{Data, Model};
@@ -16,8 +16,8 @@ pub const FRAME_SKIP: usize = 4;
 
 pub struct Hopper;
 
-/// The health rule Hopper and Walker2d share the shape of: height and angle windows.
-pub(crate) fn planar_healthy_state(data: &Data) -> bool {
+/// Hopper's state window: every entry of (qpos[2..], qvel) strictly inside (−100, 100).
+fn healthy_state(data: &Data) -> bool {
     let state = data.qpos()[2..].iter().chain(data.qvel());
     state.into_iter().all(|&s| -100.0 < s && s < 100.0)
 }
@@ -38,7 +38,7 @@ impl Task for Hopper {
         let (z, angle) = (q[1], q[2]);
         let healthy_z = 0.7 < z && z < f64::INFINITY;
         let healthy_angle = -0.2 < angle && angle < 0.2;
-        Some(planar_healthy_state(data) && healthy_z && healthy_angle)
+        Some(healthy_state(data) && healthy_z && healthy_angle)
     }
     fn ctrl_cost_weight(&self) -> f64 {
         1e-3

@@ -1,1 +1,209 @@
-fn main() {}
+//! `updatebench --algo valuedice|sparsedice --dims hopper|ant --updates N [--threads 1|2]`:
+//! times the full learner update (noise, forward, backward, Adam, targets) at batch 256,
+//! hidden 256 on random data, and prints `updates_per_s=…`, the GEMM GFLOP/s achieved and a
+//! per-phase profile.
+
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, ValueEnum};
+use rand::{RngExt, SeedableRng};
+use rand_distr::StandardNormal;
+use rand_pcg::Pcg64;
+use sparsedice_core::prof::{PHASES, flops};
+use sparsedice_core::{Algo, Batch, HyperParams, Learner};
+
+#[derive(Clone, Copy, ValueEnum)]
+enum AlgoArg {
+    Valuedice,
+    Sparsedice,
+    Bc,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Dims {
+    /// obs 11 + 1 absorbing flag, act 3
+    Hopper,
+    /// obs 111 + 1, act 8
+    Ant,
+}
+
+#[derive(Parser)]
+struct Args {
+    #[arg(long, value_enum)]
+    algo: AlgoArg,
+    #[arg(long, value_enum)]
+    dims: Dims,
+    #[arg(long, default_value_t = 200)]
+    updates: usize,
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    #[arg(long, default_value_t = 256)]
+    batch: usize,
+    #[arg(long, default_value_t = 256)]
+    hidden: usize,
+    /// Untimed updates first (page faults, caches, first-touch allocation).
+    #[arg(long, default_value_t = 10)]
+    warmup: usize,
+}
+
+fn main() -> ExitCode {
+    let a = Args::parse();
+    let (obs, act) = match a.dims {
+        Dims::Hopper => (12, 3),
+        Dims::Ant => (112, 8),
+    };
+    let algo = match a.algo {
+        AlgoArg::Valuedice => Algo::ValueDice,
+        AlgoArg::Sparsedice => Algo::SparseDice,
+        AlgoArg::Bc => Algo::Bc,
+    };
+    let hp = HyperParams {
+        hidden: a.hidden,
+        threads: a.threads,
+        ..HyperParams::default()
+    };
+    let mut learner = match Learner::new(algo, obs, act, &hp, 0) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let b = a.batch;
+    let mut rng = Pcg64::seed_from_u64(1);
+    let mut normal =
+        |n: usize| -> Vec<f32> { (0..n).map(|_| rng.sample(StandardNormal)).collect() };
+    let (es, es2, rs, rs2) = (
+        normal(b * obs),
+        normal(b * obs),
+        normal(b * obs),
+        normal(b * obs),
+    );
+    let mut rng = Pcg64::seed_from_u64(2);
+    let mut unif =
+        |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
+    let (ea, ra, ca) = (unif(b * act), unif(b * act), unif(b * act));
+    let batch = Batch {
+        expert_s: &es,
+        expert_a: &ea,
+        expert_s2: &es2,
+        expert_contrast_a: &ca,
+        rb_s: &rs,
+        rb_a: &ra,
+        rb_s2: &rs2,
+    };
+    for _ in 0..a.warmup {
+        if let Err(e) = learner.update(&batch) {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    }
+    let gemm_rate = calibrate_gemm(b, a.hidden);
+    let prof0 = learner.profile();
+    let f0 = flops();
+    let c0 = cpu_secs();
+    let t0 = Instant::now();
+    for _ in 0..a.updates {
+        if let Err(e) = learner.update(&batch) {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    let cpu = cpu_secs() - c0;
+    let fl = (flops() - f0) as f64;
+    let n = a.updates as f64;
+    let name = algo.name();
+    let dims = match a.dims {
+        Dims::Hopper => "hopper",
+        Dims::Ant => "ant",
+    };
+    println!(
+        "algo={name} dims={dims} threads={} batch={b} hidden={} updates={} updates_per_s={:.1} ms_per_update={:.3} gflop_per_update={:.3} gflop_per_s={:.1}",
+        a.threads,
+        a.hidden,
+        a.updates,
+        n / secs,
+        1e3 * secs / n,
+        fl / n / 1e9,
+        fl / secs / 1e9
+    );
+    println!(
+        "raw faer GEMM on this machine now: {:.1} GFLOP/s per thread (1792x{h}x{h}); update matmuls at {:.0}% of it; matmul-bound limit {:.1} updates/s per thread",
+        gemm_rate / 1e9,
+        100.0 * fl / (secs * a.threads as f64) / gemm_rate,
+        gemm_rate / (fl / n),
+        h = a.hidden
+    );
+    // On a shared machine the process's CPU time shows what an idle core would do.
+    println!(
+        "cpu_secs_per_update={:.3}ms cpu_updates_per_s={:.1} (per core: {:.1}; wall/cpu = {:.2})",
+        1e3 * cpu / n,
+        n / cpu,
+        n / (cpu / a.threads as f64),
+        secs / (cpu / a.threads as f64)
+    );
+    let prof = learner.profile();
+    let total: f64 = prof.secs.iter().zip(prof0.secs).map(|(x, y)| x - y).sum();
+    println!("profile (ms per update; parallel phases as seen by shard 0):");
+    for (i, p) in PHASES.iter().enumerate() {
+        let dt = prof.secs[i] - prof0.secs[i];
+        let gf = (prof.flops[i] - prof0.flops[i]) as f64 / n / 1e9;
+        let rate = if dt > 0.0 { gf * n / dt } else { 0.0 };
+        println!(
+            "  {p:<32} {:7.3}  {:5.1}%  {gf:6.3} GFLOP  {rate:6.1} GFLOP/s",
+            1e3 * dt / n,
+            100.0 * dt / total.max(1e-12)
+        );
+    }
+    println!(
+        "  {:<32} {:7.3}  (wall {:.3})",
+        "sum of phases",
+        1e3 * total / n,
+        1e3 * secs / n
+    );
+    ExitCode::SUCCESS
+}
+
+/// CPU seconds used by this process (all threads).
+fn cpu_secs() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_PROCESS_CPUTIME_ID is always available on Linux.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    ts.tv_sec as f64 + 1e-9 * ts.tv_nsec as f64
+}
+
+/// FLOP/s of one faer GEMM of the update's biggest shape (the stacked ν layer), measured now.
+fn calibrate_gemm(batch: usize, hidden: usize) -> f64 {
+    use sparsedice_core::linalg::{self, gemm};
+    let m = 7 * batch;
+    let x = vec![0.5f32; m * hidden];
+    let w = vec![0.25f32; hidden * hidden];
+    let mut y = vec![0.0f32; m * hidden];
+    for _ in 0..3 {
+        gemm(
+            &mut y,
+            linalg::n(&x, m, hidden),
+            linalg::n(&w, hidden, hidden),
+            false,
+        );
+    }
+    let reps = 20;
+    let t = Instant::now();
+    for _ in 0..reps {
+        gemm(
+            &mut y,
+            linalg::n(&x, m, hidden),
+            linalg::n(&w, hidden, hidden),
+            false,
+        );
+    }
+    (2 * m * hidden * hidden * reps) as f64 / t.elapsed().as_secs_f64()
+}
