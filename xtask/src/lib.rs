@@ -1,4 +1,5 @@
 //! Project tasks run through `cargo xtask`. The logic lives here (not in `main.rs`) so that it
 //! is tested without spawning cargo.
 
+pub mod bindings;
 pub mod fetch;

@@ -2,8 +2,10 @@
 //!
 //! - `fetch-demos [--env NAME]... [--mirror DIR|URL] [--dest DIR] [--force]`: fetch, validate and
 //!   record the ValueDICE expert files (see `xtask::fetch`).
+//! - `gen-bindings [--header-dir DIR] [--out FILE] [--check]`: regenerate the committed MuJoCo
+//!   bindings with bindgen (needs libclang: Debian `libclang1-14 libclang-common-14-dev`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
@@ -34,10 +36,66 @@ enum Task {
         #[arg(long)]
         force: bool,
     },
+    /// Regenerate crates/mujoco-sys/src/bindings.rs from MuJoCo's headers (bindgen + libclang).
+    GenBindings {
+        /// Directory holding mujoco/mujoco.h.
+        #[arg(long, value_name = "DIR", default_value = "/usr/include")]
+        header_dir: PathBuf,
+        /// Output file.
+        #[arg(
+            long,
+            value_name = "FILE",
+            default_value = "crates/mujoco-sys/src/bindings.rs"
+        )]
+        out: PathBuf,
+        /// Do not write: fail if the committed file differs from a fresh generation.
+        #[arg(long)]
+        check: bool,
+    },
+}
+
+fn gen_bindings(header_dir: &Path, out: &Path, check: bool) -> ExitCode {
+    let target = if check {
+        std::env::temp_dir().join(format!("mujoco-bindings-{}.rs", std::process::id()))
+    } else {
+        out.to_path_buf()
+    };
+    if let Err(e) = xtask::bindings::generate(header_dir, &target) {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
+    if !check {
+        println!("wrote {}", out.display());
+        return ExitCode::SUCCESS;
+    }
+    let fresh = std::fs::read(&target);
+    let _ = std::fs::remove_file(&target);
+    match (fresh, std::fs::read(out)) {
+        (Ok(a), Ok(b)) if a == b => {
+            println!("{} is up to date", out.display());
+            ExitCode::SUCCESS
+        }
+        (Ok(_), Ok(_)) => {
+            eprintln!(
+                "error: {} differs from freshly generated bindings; run `cargo xtask gen-bindings`",
+                out.display()
+            );
+            ExitCode::FAILURE
+        }
+        (Err(e), _) | (_, Err(e)) => {
+            eprintln!("error: cannot read bindings: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }
 
 fn main() -> ExitCode {
     match Cli::parse().task {
+        Task::GenBindings {
+            header_dir,
+            out,
+            check,
+        } => gen_bindings(&header_dir, &out, check),
         Task::FetchDemos {
             envs,
             mirror,
