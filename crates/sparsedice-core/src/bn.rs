@@ -41,47 +41,64 @@ pub fn init_params(mode: BatchNorm, h: usize) -> Vec<f32> {
     v
 }
 
-/// Per BN layer: mean and σ of each feature.
+/// Per BN layer: mean and σ of each feature, and the folded affine map `k`, `c`; all buffers
+/// are reused across updates (no allocation after the first).
 #[derive(Clone, Debug, Default)]
 pub struct Stats<T> {
-    pub mean: Vec<Vec<T>>,
-    pub std: Vec<Vec<T>>,
-    // scratch
+    pub mean: [Vec<T>; 2],
+    pub std: [Vec<T>; 2],
+    k: [Vec<T>; 2],
+    c: [Vec<T>; 2],
     z1: Vec<T>,
     z2: Vec<T>,
+    acc: Vec<f64>,
 }
 
-fn moments<T: Real>(z: &[T], n: usize, h: usize) -> (Vec<T>, Vec<T>) {
-    let mut mean = vec![0.0f64; h];
-    let mut sq = vec![0.0f64; h];
-    for row in z[..n * h].chunks_exact(h) {
+impl<T: Real> Stats<T> {
+    /// Moments of the `[n, h]` matrix in `z1` (`from_z1`) or `z2`, into BN layer `l`.
+    fn moments(&mut self, l: usize, from_z1: bool, n: usize, h: usize) {
+        self.acc.clear();
+        self.acc.resize(2 * h, 0.0);
+        let z = if from_z1 { &self.z1 } else { &self.z2 };
+        let (sum, sq) = self.acc.split_at_mut(h);
+        for row in z[..n * h].chunks_exact(h) {
+            for j in 0..h {
+                let x = row[j].to_f64();
+                sum[j] += x;
+                sq[j] += x * x;
+            }
+        }
+        self.mean[l].resize(h, T::lit(0.0));
+        self.std[l].resize(h, T::lit(0.0));
         for j in 0..h {
-            let x = row[j].to_f64();
-            mean[j] += x;
-            sq[j] += x * x;
+            let mu = sum[j] / n as f64;
+            self.mean[l][j] = T::lit(mu);
+            self.std[l][j] = T::lit(((sq[j] / n as f64 - mu * mu).max(0.0) + BN_EPS).sqrt());
         }
     }
-    let m: Vec<T> = mean.iter().map(|&s| T::lit(s / n as f64)).collect();
-    let s: Vec<T> = mean
-        .iter()
-        .zip(&sq)
-        .map(|(&s, &q)| {
-            let mu = s / n as f64;
-            T::lit(((q / n as f64 - mu * mu).max(0.0) + BN_EPS).sqrt())
-        })
-        .collect();
-    (m, s)
+
+    /// `k = γ/σ`, `c = β − γμ/σ` of BN layer `l` from the BN parameters.
+    fn affine(&mut self, bn: &[T], l: usize, h: usize) {
+        let (g, b) = (
+            &bn[2 * l * h..(2 * l + 1) * h],
+            &bn[(2 * l + 1) * h..(2 * l + 2) * h],
+        );
+        self.k[l].resize(h, T::lit(0.0));
+        self.c[l].resize(h, T::lit(0.0));
+        for j in 0..h {
+            let k = g[j] / self.std[l][j];
+            self.k[l][j] = k;
+            self.c[l][j] = b[j] - k * self.mean[l][j];
+        }
+    }
 }
 
-/// `k = γ/σ`, `c = β − γμ/σ` of BN layer `l`.
-fn affine<T: Real>(bn: &[T], st: &Stats<T>, l: usize, h: usize) -> (Vec<T>, Vec<T>) {
-    let (g, b) = (
-        &bn[2 * l * h..(2 * l + 1) * h],
-        &bn[(2 * l + 1) * h..(2 * l + 2) * h],
-    );
-    let k: Vec<T> = (0..h).map(|j| g[j] / st.std[l][j]).collect();
-    let c: Vec<T> = (0..h).map(|j| b[j] - k[j] * st.mean[l][j]).collect();
-    (k, c)
+fn add_bias<T: Real>(z: &mut [T], b: &[T]) {
+    for row in z.chunks_exact_mut(b.len()) {
+        for (v, &bb) in row.iter_mut().zip(b) {
+            *v += bb;
+        }
+    }
 }
 
 /// Statistics of `net` (with BN parameters `bn`) on the `n` rows of `x`.
@@ -96,32 +113,25 @@ pub fn stats<T: Real>(
     let [d0, h, _, _] = net.dims;
     st.z1.resize(n * h, T::lit(0.0));
     st.z2.resize(n * h, T::lit(0.0));
-    st.mean.clear();
-    st.std.clear();
     gemm(
         &mut st.z1,
         linalg::n(x, n, d0),
         linalg::n(net.w(0), d0, h),
         false,
     );
-    for row in st.z1.chunks_exact_mut(h) {
-        for (v, &b) in row.iter_mut().zip(net.b(0)) {
-            *v += b;
-        }
-    }
     if mode == BatchNorm::Hidden {
-        let (m, s) = moments(&st.z1, n, h);
-        st.mean.push(m);
-        st.std.push(s);
-        let (k, c) = affine(bn, st, 0, h);
+        add_bias(&mut st.z1, net.b(0));
+        st.moments(0, true, n, h);
+        st.affine(bn, 0, h);
+        let (k, c) = (&st.k[0], &st.c[0]);
         for row in st.z1.chunks_exact_mut(h) {
             for j in 0..h {
-                row[j] = k[j] * row[j];
+                row[j] *= k[j];
             }
         }
-        bias_relu(&mut st.z1, &c);
+        bias_relu(&mut st.z1, c);
     } else {
-        bias_relu(&mut st.z1, &vec![T::lit(0.0); h]);
+        bias_relu(&mut st.z1, net.b(0));
     }
     gemm(
         &mut st.z2,
@@ -130,21 +140,16 @@ pub fn stats<T: Real>(
         false,
     );
     if mode == BatchNorm::Hidden {
-        for row in st.z2.chunks_exact_mut(h) {
-            for (v, &b) in row.iter_mut().zip(net.b(1)) {
-                *v += b;
-            }
-        }
+        add_bias(&mut st.z2, net.b(1));
+        st.moments(1, false, n, h);
     } else {
         bias_relu(&mut st.z2, net.b(1)); // Output mode normalises h2 = relu(z2)
+        st.moments(0, false, n, h);
     }
-    let (m, s) = moments(&st.z2, n, h);
-    st.mean.push(m);
-    st.std.push(s);
 }
 
 /// The folded network (`out` must have `out_bias = (mode == Output)`).
-pub fn fold<T: Real>(net: &Mlp<T>, bn: &[T], mode: BatchNorm, st: &Stats<T>, out: &mut Mlp<T>) {
+pub fn fold<T: Real>(net: &Mlp<T>, bn: &[T], mode: BatchNorm, st: &mut Stats<T>, out: &mut Mlp<T>) {
     let [d0, h, _, _] = net.dims;
     for i in 0..5 {
         out.tensor_mut(i).copy_from_slice(net.tensor(i));
@@ -153,7 +158,8 @@ pub fn fold<T: Real>(net: &Mlp<T>, bn: &[T], mode: BatchNorm, st: &Stats<T>, out
         BatchNorm::None => {}
         BatchNorm::Hidden => {
             for (l, rows) in [(0usize, d0), (1, h)] {
-                let (k, c) = affine(bn, st, l, h);
+                st.affine(bn, l, h);
+                let (k, c) = (&st.k[l], &st.c[l]);
                 let w = out.w_mut(l);
                 for r in 0..rows {
                     for j in 0..h {
@@ -167,8 +173,8 @@ pub fn fold<T: Real>(net: &Mlp<T>, bn: &[T], mode: BatchNorm, st: &Stats<T>, out
             }
         }
         BatchNorm::Output => {
-            let (k, c) = affine(bn, st, 0, h);
-            let w2 = net.w(2).to_vec();
+            st.affine(bn, 0, h);
+            let (k, c, w2) = (&st.k[0], &st.c[0], net.w(2));
             let o = out.w_mut(2);
             for j in 0..h {
                 o[j] = k[j] * w2[j];
@@ -180,10 +186,9 @@ pub fn fold<T: Real>(net: &Mlp<T>, bn: &[T], mode: BatchNorm, st: &Stats<T>, out
 }
 
 /// Chain rule from the folded network's gradient `gf` to the original parameters' gradient
-/// `g` and the BN parameters' gradient `gbn`.
+/// `g` and the BN parameters' gradient `gbn` (`st` as left by [`fold`] with the same `bn`).
 pub fn unfold<T: Real>(
     net: &Mlp<T>,
-    bn: &[T],
     mode: BatchNorm,
     st: &Stats<T>,
     gf: &Mlp<T>,
@@ -195,28 +200,32 @@ pub fn unfold<T: Real>(
         g.tensor_mut(i).copy_from_slice(gf.tensor(i));
     }
     gbn.fill(T::lit(0.0));
-    let put = |l: usize, dk: &[T], dc: &[T], gbn: &mut [T]| {
+    // `dk` is accumulated in γ's slot, then turned into ∂γ = ∂k/σ − ∂c μ/σ; ∂β = ∂c.
+    let finish = |l: usize, gbn: &mut [T]| {
         for j in 0..h {
             let (sigma, mu) = (st.std[l][j], st.mean[l][j]);
-            gbn[2 * l * h + j] = dk[j] / sigma - dc[j] * mu / sigma;
-            gbn[(2 * l + 1) * h + j] = dc[j];
+            let (dk, dc) = (gbn[2 * l * h + j], gbn[(2 * l + 1) * h + j]);
+            gbn[2 * l * h + j] = dk / sigma - dc * mu / sigma;
         }
     };
     match mode {
         BatchNorm::None => {}
         BatchNorm::Hidden => {
             for (l, rows) in [(0usize, d0), (1, h)] {
-                let (k, _) = affine(bn, st, l, h);
+                let k = &st.k[l];
                 let (w, b) = (net.w(l), net.b(l));
                 let (gw, gb) = (gf.w(l), gf.b(l));
-                let mut dk = vec![T::lit(0.0); h];
-                for r in 0..rows {
-                    for j in 0..h {
-                        dk[j] += w[r * h + j] * gw[r * h + j];
+                {
+                    let (dk, dc) = gbn[2 * l * h..(2 * l + 2) * h].split_at_mut(h);
+                    for r in 0..rows {
+                        for j in 0..h {
+                            dk[j] += w[r * h + j] * gw[r * h + j];
+                        }
                     }
-                }
-                for j in 0..h {
-                    dk[j] += b[j] * gb[j];
+                    for j in 0..h {
+                        dk[j] += b[j] * gb[j];
+                        dc[j] = gb[j];
+                    }
                 }
                 let ow = g.w_mut(l);
                 for r in 0..rows {
@@ -228,19 +237,24 @@ pub fn unfold<T: Real>(
                 for j in 0..h {
                     ob[j] = gb[j] * k[j];
                 }
-                put(l, &dk, gb, gbn);
+                finish(l, gbn);
             }
         }
         BatchNorm::Output => {
-            let (k, c) = affine(bn, st, 0, h);
+            let (k, c) = (&st.k[0], &st.c[0]);
             let (w2, gw2, gb2) = (net.w(2), gf.w(2), gf.b(2)[0]);
-            let dk: Vec<T> = (0..h).map(|j| w2[j] * gw2[j]).collect();
-            let dc: Vec<T> = (0..h).map(|j| w2[j] * gb2).collect();
+            {
+                let (dk, dc) = gbn[..2 * h].split_at_mut(h);
+                for j in 0..h {
+                    dk[j] = w2[j] * gw2[j];
+                    dc[j] = w2[j] * gb2;
+                }
+            }
             let o = g.w_mut(2);
             for j in 0..h {
                 o[j] = k[j] * gw2[j] + c[j] * gb2;
             }
-            put(0, &dk, &dc, gbn);
+            finish(0, gbn);
         }
     }
 }

@@ -27,30 +27,31 @@ pub struct Engine<T> {
     pub globals: Globals<T>,
     /// Serial phases (reductions, summing the shards' gradients).
     pub prof: Prof,
+    /// One result per shard (orth_reg parts).
+    parts: Vec<T>,
 }
 
+/// Runs `f(i, shard_i)` on every shard — shard 0 on the calling thread, the others on scoped
+/// threads — and stores the results in `out` (one per shard).
 fn run_all<T: Real, F: Fn(usize, &mut Shard<T>) -> T + Sync>(
     shards: &mut [Shard<T>],
+    out: &mut [T],
     f: F,
-) -> Vec<T> {
+) {
     if shards.len() == 1 {
-        return vec![f(0, &mut shards[0])];
+        out[0] = f(0, &mut shards[0]);
+        return;
     }
     std::thread::scope(|scope| {
         let f = &f;
         let (first, rest) = shards.split_at_mut(1);
-        let handles: Vec<_> = rest
-            .iter_mut()
-            .enumerate()
-            .map(|(i, sh)| scope.spawn(move || f(i + 1, sh)))
-            .collect();
-        let mut out = vec![f(0, &mut first[0])];
-        for hd in handles {
-            // A panic in a worker is a bug in this crate; propagate it unchanged.
-            out.push(hd.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
+        let (out0, out_rest) = out.split_at_mut(1);
+        for ((i, sh), o) in rest.iter_mut().enumerate().zip(out_rest.iter_mut()) {
+            scope.spawn(move || *o = f(i + 1, sh));
         }
-        out
-    })
+        out0[0] = f(0, &mut first[0]);
+        // The scope joins the workers; a worker's panic (a bug here) propagates.
+    });
 }
 
 impl<T: Real> Engine<T> {
@@ -74,13 +75,14 @@ impl<T: Real> Engine<T> {
             shards,
             globals: Globals::default(),
             prof: Prof::default(),
+            parts: vec![z; t],
         }
     }
 
     /// Phase 1 and the reductions: returns every term's value except `orth_reg` (phase 2).
     pub fn forward(&mut self, nets: &Nets<'_, T>, inp: &Inputs<'_, T>) -> Terms {
         let plan = &self.plan;
-        run_all(&mut self.shards, |_, sh| {
+        run_all(&mut self.shards, &mut self.parts, |_, sh| {
             sh.forward(plan, nets, inp);
             T::lit(0.0)
         });
@@ -197,10 +199,10 @@ impl<T: Real> Engine<T> {
         let plan = &self.plan;
         let gl = self.globals;
         let last = self.shards.len() - 1;
-        let orth = run_all(&mut self.shards, |i, sh| {
+        run_all(&mut self.shards, &mut self.parts, |i, sh| {
             sh.backward(plan, nets, inp, &gl, co, (i, last + 1))
         });
-        terms.orth_reg = orth.iter().fold(T::lit(0.0), |s, &x| s + x).to_f64();
+        terms.orth_reg = self.parts.iter().fold(T::lit(0.0), |s, &x| s + x).to_f64();
         let mut clock = Clock::start();
         g_nu.data.copy_from_slice(&self.shards[0].g_nu.data);
         g_pi.data.copy_from_slice(&self.shards[0].g_pi.data);

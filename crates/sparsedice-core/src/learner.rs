@@ -358,11 +358,12 @@ impl Learner {
 
     fn compute_bc(&mut self, batch: &Batch, b: usize, step: u64) -> Result<UpdateStats, CoreError> {
         let (clip, orth_w) = (self.hp.bc_clip, self.hp.orth_weight);
-        let pi = self.pi.clone_ref_free();
-        let w = self.work(b);
+        self.work(b);
+        // Borrow the work buffers and the actor separately.
+        let w = self.work.as_deref_mut().expect("just built");
         let cache = w.bc.as_mut().expect("bc work");
         let (nll, orth) = bc_loss_grad(
-            &pi,
+            &self.pi,
             batch.expert_s,
             batch.expert_a,
             clip,
@@ -479,7 +480,7 @@ impl Learner {
                     2 * b,
                     &mut w.bn_stats,
                 );
-                bn::fold(&self.nu, &self.nu_bn, bn_mode, &w.bn_stats, &mut w.nu_f);
+                bn::fold(&self.nu, &self.nu_bn, bn_mode, &mut w.bn_stats, &mut w.nu_f);
                 bn::stats(
                     &self.tgt_nu,
                     &self.tgt_nu_bn,
@@ -492,7 +493,7 @@ impl Learner {
                     &self.tgt_nu,
                     &self.tgt_nu_bn,
                     bn_mode,
-                    &w.bn_tstats,
+                    &mut w.bn_tstats,
                     &mut w.tgt_nu_f,
                 );
             }
@@ -510,7 +511,6 @@ impl Learner {
                 engine.backward(&nets, &inp, &co, &mut terms, &mut w.g_nu_f, &mut w.g_pi);
                 bn::unfold(
                     &self.nu,
-                    &self.nu_bn,
                     bn_mode,
                     &w.bn_stats,
                     &w.g_nu_f,
@@ -549,12 +549,6 @@ impl Learner {
     }
 }
 
-impl Actor {
-    fn clone_ref_free(&self) -> Actor {
-        self.clone()
-    }
-}
-
 fn stats_of(t: &Terms) -> UpdateStats {
     UpdateStats {
         nu_loss: t.nu_loss as f32,
@@ -570,25 +564,22 @@ fn stats_of(t: &Terms) -> UpdateStats {
 }
 
 fn check_terms(t: &Terms, step: u64) -> Result<(), CoreError> {
-    let mut named = vec![
+    let dice = [
         ("dice_nonlinear", t.dice_nonlinear),
         ("dice_linear", t.dice_linear),
         ("grad_penalty", t.grad_penalty),
     ];
-    for (k, v) in t.sd.iter().enumerate() {
-        if let Some(v) = v {
-            named.push((SD_TERM_NAMES[k], *v));
-        }
+    let sd =
+        t.sd.iter()
+            .enumerate()
+            .filter_map(|(k, v)| v.map(|v| (SD_TERM_NAMES[k], v)));
+    match dice.into_iter().chain(sd).find(|(_, v)| !v.is_finite()) {
+        Some((name, _)) => Err(CoreError::NonFinite {
+            step,
+            what: format!("loss term {name}"),
+        }),
+        None => Ok(()),
     }
-    for (name, v) in named {
-        if !v.is_finite() {
-            return Err(CoreError::NonFinite {
-                step,
-                what: format!("loss term {name}"),
-            });
-        }
-    }
-    Ok(())
 }
 
 fn check_finite(x: &[f32], step: u64, what: impl Fn(usize) -> String) -> Result<(), CoreError> {

@@ -374,7 +374,8 @@ fn check_bn(mode: sparsedice_core::BatchNorm, sigmoid: bool, seed: u64) {
     bn::stats(&w.nu, &bnp, mode, &x, 2 * B, &mut st);
     let nu_loss = |nu: &Mlp<f64>, bnp: &[f64]| -> (f64, Mlp<f64>) {
         let mut folded = Mlp::zeros(nu.dims, plan.nu_out_bias);
-        bn::fold(nu, bnp, mode, &st, &mut folded);
+        let mut st = st.clone();
+        bn::fold(nu, bnp, mode, &mut st, &mut folded);
         let mut e = Engine::<f64>::new(plan.clone(), B, 1);
         let nets = Nets {
             nu: &folded,
@@ -394,7 +395,10 @@ fn check_bn(mode: sparsedice_core::BatchNorm, sigmoid: bool, seed: u64) {
     let (_, gf) = nu_loss(&w.nu, &bnp);
     let mut g = Mlp::zeros(w.nu.dims, false);
     let mut gbn = vec![0.0; bnp.len()];
-    bn::unfold(&w.nu, &bnp, mode, &st, &gf, &mut g, &mut gbn);
+    let mut folded = Mlp::zeros(w.nu.dims, plan.nu_out_bias);
+    let mut st_an = st.clone();
+    bn::fold(&w.nu, &bnp, mode, &mut st_an, &mut folded);
+    bn::unfold(&w.nu, mode, &st_an, &gf, &mut g, &mut gbn);
     let h = 1e-6;
     // All parameters in one vector: ν's, then BN's.
     let n_nu = w.nu.data.len();
