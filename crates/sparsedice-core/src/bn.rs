@@ -224,8 +224,8 @@ pub fn unfold<T: Real>(
                     }
                     for j in 0..h {
                         dk[j] += b[j] * gb[j];
-                        dc[j] = gb[j];
                     }
+                    dc.copy_from_slice(gb);
                 }
                 let ow = g.w_mut(l);
                 for r in 0..rows {
