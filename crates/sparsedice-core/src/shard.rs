@@ -24,10 +24,9 @@ use crate::actor::{Actor, ActorCache, relu_mask};
 use crate::linalg::{self, gemm};
 use crate::nn::Mlp;
 use crate::plan::{Coefs, Plan, Sample, Src};
-use crate::prof::Prof;
+use crate::prof::{Clock, Prof};
 use crate::real::{Real, sigmoid};
 use crate::{sparsedice, valuedice};
-use std::time::Instant;
 
 /// Rows `r0..r0 + b` of a global `[B, w]` array.
 fn rows_of<T>(m: &[T], r0: usize, b: usize, w: usize) -> &[T] {
@@ -159,7 +158,7 @@ impl<T: Real> Shard<T> {
             gq: vec![z; 2 * b * d],
             da_gp: vec![z; 2 * b * h],
             dd2: vec![z; 2 * b * h],
-            g_nu: Mlp::zeros([d, h, h, 1], false),
+            g_nu: Mlp::zeros([d, h, h, 1], plan.nu_out_bias),
             g_pi: Mlp::zeros([s, h, h, 2 * a], true),
             orth_scratch: Vec::new(),
             prof: Prof::default(),
@@ -178,7 +177,7 @@ impl<T: Real> Shard<T> {
 
     pub fn forward(&mut self, plan: &Plan, nets: &Nets<'_, T>, inp: &Inputs<'_, T>) {
         let (s, a, h, d, b) = (plan.obs, plan.act, plan.hidden, plan.d(), self.b);
-        let mut clock = Instant::now();
+        let mut clock = Clock::start();
         // 1. actor samples, one stacked pass
         for (k, &smp) in plan.pi_blocks.iter().enumerate() {
             let st = rows_of(inp.states(smp.states()), self.r0, self.b, s);
@@ -343,7 +342,7 @@ impl<T: Real> Shard<T> {
     }
 
     /// Phase 2: upstreams and this shard's partial gradients (`g_nu`, `g_pi`). Returns the
-    /// orthogonal regulariser's value when `do_orth` (one shard computes it).
+    /// share `orth_part = (part, parts)` of the orthogonal regulariser's value.
     pub fn backward(
         &mut self,
         plan: &Plan,
@@ -351,14 +350,14 @@ impl<T: Real> Shard<T> {
         inp: &Inputs<'_, T>,
         gl: &Globals<T>,
         co: &Coefs,
-        do_orth: bool,
+        orth_part: (usize, usize),
     ) -> T {
         let (a, h, d, b) = (plan.act, plan.hidden, plan.d(), self.b);
         let nb = plan.nu;
         let n = nb.count * b;
         let bt = gl.b_total;
         let zero = T::lit(0.0);
-        let mut clock = Instant::now();
+        let mut clock = Clock::start();
         self.g_nu.data.fill(zero);
         self.g_pi.data.fill(zero);
         self.up_nu.fill(zero);
@@ -456,7 +455,6 @@ impl<T: Real> Shard<T> {
 
         self.prof.lap(6, &mut clock);
         // 2. π: action upstreams, then the actor's backward
-        let mut orth = zero;
         if co.any_pi() {
             self.pi.da.fill(zero);
             let links = [
@@ -497,14 +495,14 @@ impl<T: Real> Shard<T> {
             self.pi.backward(nets.pi, &mut self.g_pi);
         }
         self.prof.lap(7, &mut clock);
-        if do_orth {
-            orth = crate::optim::orth_reg(
-                &nets.pi.net,
-                &mut self.g_pi,
-                T::lit(co.pi_orth),
-                &mut self.orth_scratch,
-            );
-        }
+        let orth = crate::optim::orth_reg_part(
+            &nets.pi.net,
+            &mut self.g_pi,
+            T::lit(co.pi_orth),
+            &mut self.orth_scratch,
+            orth_part.0,
+            orth_part.1,
+        );
 
         self.prof.lap(8, &mut clock);
         // 3. ν: GP rows' second-order pass, then one GEMM per kernel over all rows
@@ -574,9 +572,7 @@ impl<T: Real> Shard<T> {
                     }
                     for ((o, &hh), &y) in gw2.iter_mut().zip(h2r).zip(&self.dd2[i * h..(i + 1) * h])
                     {
-                        if hh > zero {
-                            *o += y;
-                        }
+                        *o += if hh > zero { y } else { zero };
                     }
                 } else {
                     for (o, &x) in l1.iter_mut().zip(h1r) {
@@ -594,6 +590,11 @@ impl<T: Real> Shard<T> {
                         *o += u * x;
                     }
                 }
+            }
+            if plan.nu_out_bias {
+                // ∂f/∂b2 = 1 for every row.
+                let s = self.uf[..n].iter().fold(zero, |s, &u| s + u);
+                rest[o[5] - o[4]] += s;
             }
             let gb1 = &mut gw[o[3]..o[4]];
             for row in 0..n {
