@@ -1,7 +1,9 @@
 //! The real `trainer` binary: a short SparseDice run per MuJoCo env (run directory and CSV
 //! checked), resume after `--stop-after-env-steps` and after SIGINT, exit codes, `trainer eval`.
 
-use sparsedice_tests::{datasets_dir, deterministic_rows, scratch, trainer_bin};
+use sparsedice_tests::{
+    assert_run_dir_complete, datasets_dir, deterministic_rows, scratch, trainer_bin,
+};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
@@ -50,20 +52,7 @@ fn smoke(env: &str, obs_dim: u64) {
     ]);
     assert_eq!(code(&o), 0, "{env}: {}", stderr(&o));
     let run = dir.join(format!("runs/{env}-sparsedice-s1"));
-    for f in [
-        "config.yaml",
-        "meta.json",
-        "metrics.csv",
-        "checkpoint.bin",
-        "policy.json",
-        "status.json",
-    ] {
-        assert!(
-            run.join(f).is_file(),
-            "{env}: {f} missing in {}",
-            run.display()
-        );
-    }
+    assert_run_dir_complete(&run, env);
     let (header, rows) = trainer::metrics::read(&run.join("metrics.csv")).unwrap();
     assert_eq!(header, trainer::metrics::COLUMNS);
     let steps: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();

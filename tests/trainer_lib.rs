@@ -1,7 +1,9 @@
 //! The trainer as a library: a registered pure-Rust env (`PointEnv`), exact resume,
 //! divergence, absorbing transitions, and the errors a user meets.
 
-use sparsedice_tests::{deterministic_rows, registry_with_point, scratch, write_point_demos};
+use sparsedice_tests::{
+    assert_run_dir_complete, deterministic_rows, registry_with_point, scratch, write_point_demos,
+};
 use std::path::{Path, PathBuf};
 use trainer::{Checkpoint, Config, Outcome, TrainError, TrainOptions, train};
 
@@ -47,17 +49,7 @@ fn registered_env_trains_end_to_end() {
     let Outcome::Completed { final_return, .. } = out else {
         panic!("{out:?}")
     };
-    for f in [
-        "config.yaml",
-        "meta.json",
-        "metrics.csv",
-        "checkpoint.bin",
-        "policy.json",
-        "policy_best.json",
-        "status.json",
-    ] {
-        assert!(run.join(f).is_file(), "{f} missing");
-    }
+    assert_run_dir_complete(&run, "point");
     let (header, rows) = trainer::metrics::read(&run.join("metrics.csv")).unwrap();
     assert_eq!(header, trainer::metrics::COLUMNS);
     let steps: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();

@@ -27,6 +27,28 @@ pub fn datasets_dir() -> PathBuf {
     d
 }
 
+/// The files every finished run directory holds (docs/trainer.md, "Run directory").
+pub const RUN_DIR_FILES: [&str; 7] = [
+    "config.yaml",
+    "meta.json",
+    "metrics.csv",
+    "checkpoint.bin",
+    "policy.json",
+    "policy_best.json",
+    "status.json",
+];
+
+/// Panics naming the first of `RUN_DIR_FILES` missing in `run` (`what` labels the run).
+pub fn assert_run_dir_complete(run: &Path, what: &str) {
+    for f in RUN_DIR_FILES {
+        assert!(
+            run.join(f).is_file(),
+            "{what}: {f} missing in {}",
+            run.display()
+        );
+    }
+}
+
 /// A fresh, empty scratch directory unique to this test.
 pub fn scratch(name: &str) -> PathBuf {
     static N: AtomicUsize = AtomicUsize::new(0);
