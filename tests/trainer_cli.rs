@@ -152,6 +152,13 @@ fn cli_resume_after_stop_equals_uninterrupted() {
         deterministic_rows(&whole.join("metrics.csv")),
         deterministic_rows(&parts.join("metrics.csv"))
     );
+    let losses = |d: &Path| std::fs::read_to_string(d.join("losses.csv")).unwrap();
+    assert_eq!(
+        losses(&whole),
+        losses(&parts),
+        "losses.csv differs after resume"
+    );
+    assert!(losses(&whole).lines().count() > 2, "losses.csv has no rows");
     let a = trainer::Checkpoint::load(&whole.join("checkpoint.bin")).unwrap();
     let b = trainer::Checkpoint::load(&parts.join("checkpoint.bin")).unwrap();
     assert!(bincode::serialize(&a.learner).unwrap() == bincode::serialize(&b.learner).unwrap());

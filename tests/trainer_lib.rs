@@ -133,6 +133,13 @@ fn resume_matches(algo: &str) {
         deterministic_rows(&whole.join("metrics.csv")),
         deterministic_rows(&parts.join("metrics.csv"))
     );
+    let losses = |d: &Path| std::fs::read_to_string(d.join("losses.csv")).unwrap();
+    assert_eq!(
+        losses(&whole),
+        losses(&parts),
+        "losses.csv differs after resume"
+    );
+    assert!(losses(&whole).lines().count() > 2, "losses.csv has no rows");
     assert_eq!(
         std::fs::read_to_string(whole.join("policy.json"))
             .unwrap()

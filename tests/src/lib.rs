@@ -28,10 +28,11 @@ pub fn datasets_dir() -> PathBuf {
 }
 
 /// The files every finished run directory holds (docs/trainer.md, "Run directory").
-pub const RUN_DIR_FILES: [&str; 7] = [
+pub const RUN_DIR_FILES: [&str; 8] = [
     "config.yaml",
     "meta.json",
     "metrics.csv",
+    "losses.csv",
     "checkpoint.bin",
     "policy.json",
     "policy_best.json",

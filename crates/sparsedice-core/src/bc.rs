@@ -5,18 +5,24 @@
 //! `z = (u − μ)/σ`: `log π = Σ_j [−½ z² − log σ − ½ log 2π − log(1 − a²)]`, so
 //! `∂(−log π)/∂μ = −z/σ`, `∂(−log π)/∂log σ = 1 − z²`; the tanh correction does not depend
 //! on the parameters.
+//!
+//! With [`BcLoss::Mse`]: `loss = mean_i ‖tanh μ_i − a*_i‖² + orth·R(π)` (the mode action, as a
+//! deterministic regressor; no clamp needed), `∂/∂μ = 2(tanh μ − a*)(1 − tanh² μ)`, and log σ
+//! gets no gradient.
 
 use crate::actor::{Actor, ActorCache};
+use crate::config::BcLoss;
 use crate::nn::Mlp;
 use crate::optim::orth_reg;
 use crate::real::Real;
 
-/// Returns `(mean negative log-likelihood, orth_reg)` and writes `∂loss/∂θ` into `grad`.
+/// Returns `(mean BC loss, orth_reg)` and writes `∂loss/∂θ` into `grad`.
 #[allow(clippy::too_many_arguments)]
 pub fn bc_loss_grad<T: Real>(
     actor: &Actor<T>,
     expert_s: &[T],
     expert_a: &[T],
+    kind: BcLoss,
     clip: f64,
     orth_weight: f64,
     cache: &mut ActorCache<T>,
@@ -35,6 +41,22 @@ pub fn bc_loss_grad<T: Real>(
     let log_2pi_half = T::lit(0.5 * (2.0 * std::f64::consts::PI).ln());
     let one = T::lit(1.0);
     let mut nll = T::lit(0.0);
+    if kind == BcLoss::Mse {
+        let two = T::lit(2.0);
+        let mut sq = T::lit(0.0);
+        for i in 0..n {
+            for j in 0..a_dim {
+                let m = cache.out[i * 2 * a_dim + j].tanh();
+                let r = m - expert_a[i * a_dim + j];
+                sq += r * r;
+                cache.dout[i * 2 * a_dim + j] = two * r * (one - m * m) * inv_n;
+                cache.dout[i * 2 * a_dim + a_dim + j] = T::lit(0.0);
+            }
+        }
+        cache.backward_trunk(actor, grad);
+        let orth = orth_reg(&actor.net, grad, T::lit(orth_weight), scratch);
+        return (sq * inv_n, orth);
+    }
     for i in 0..n {
         for j in 0..a_dim {
             let a = expert_a[i * a_dim + j].max(-bound).min(bound);

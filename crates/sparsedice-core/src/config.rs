@@ -98,6 +98,16 @@ pub enum ContrastActions {
     Uniform,
 }
 
+/// The behaviour-cloning objective.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BcLoss {
+    /// Maximum likelihood of `a*` under the tanh-Gaussian (clamped by `bc_clip` before atanh).
+    Nll,
+    /// `‖tanh μ(s*) − a*‖²` on the mode action; log σ gets no gradient.
+    Mse,
+}
+
 /// Batch normalisation variants of ν (the paper's Fig. 2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -138,6 +148,8 @@ pub struct HyperParams {
     pub share_samples: bool,
     /// BC: expert actions are clamped into `[−1 + c, 1 − c]` before `atanh`.
     pub bc_clip: f64,
+    /// BC objective: `nll` (maximum likelihood, the default) or `mse` (mode action).
+    pub bc_loss: BcLoss,
     /// Threads one update is split over (1 or 2 make sense here; results are bitwise
     /// reproducible for a fixed thread count, and differ in the last bits between counts).
     pub threads: usize,
@@ -165,6 +177,7 @@ impl Default for HyperParams {
             batch_norm: BatchNorm::None,
             share_samples: true,
             bc_clip: 1e-6,
+            bc_loss: BcLoss::Nll,
             threads: 1,
         }
     }

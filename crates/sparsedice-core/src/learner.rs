@@ -45,8 +45,8 @@ pub struct UpdateStats {
     pub orth_reg: f32,
     /// SparseDice terms 1..7 (see [`crate::SD_TERM_NAMES`]).
     pub sd: [Option<f32>; 7],
-    /// BC only: mean −log π(a*|s*).
-    pub bc_nll: f32,
+    /// BC only: the BC objective (mean −log π(a*|s*), or the mode MSE; see [`crate::BcLoss`]).
+    pub bc_loss: f32,
 }
 
 impl UpdateStats {
@@ -59,7 +59,7 @@ impl UpdateStats {
             ("dice_loss", self.dice_loss),
             ("grad_penalty", self.grad_penalty),
             ("orth_reg", self.orth_reg),
-            ("bc_nll", self.bc_nll),
+            ("bc_loss", self.bc_loss),
         ]);
         for (k, x) in self.sd.iter().enumerate() {
             if let Some(x) = x {
@@ -357,7 +357,7 @@ impl Learner {
     }
 
     fn compute_bc(&mut self, batch: &Batch, b: usize, step: u64) -> Result<UpdateStats, CoreError> {
-        let (clip, orth_w) = (self.hp.bc_clip, self.hp.orth_weight);
+        let (kind, clip, orth_w) = (self.hp.bc_loss, self.hp.bc_clip, self.hp.orth_weight);
         self.work(b);
         // Borrow the work buffers and the actor separately.
         let w = self.work.as_deref_mut().expect("just built");
@@ -366,6 +366,7 @@ impl Learner {
             &self.pi,
             batch.expert_s,
             batch.expert_a,
+            kind,
             clip,
             orth_w,
             cache,
@@ -373,7 +374,7 @@ impl Learner {
             &mut w.g_pi,
         );
         let loss = nll + orth_w as f32 * orth;
-        for (name, v) in [("bc_nll", nll), ("orth_reg", orth), ("pi_loss", loss)] {
+        for (name, v) in [("bc_loss", nll), ("orth_reg", orth), ("pi_loss", loss)] {
             if !v.is_finite() {
                 return Err(CoreError::NonFinite {
                     step,
@@ -388,7 +389,7 @@ impl Learner {
         Ok(UpdateStats {
             pi_loss: loss,
             orth_reg: orth,
-            bc_nll: nll,
+            bc_loss: nll,
             ..UpdateStats::default()
         })
     }
@@ -559,7 +560,7 @@ fn stats_of(t: &Terms) -> UpdateStats {
         grad_penalty: t.grad_penalty as f32,
         orth_reg: t.orth_reg as f32,
         sd: t.sd.map(|x| x.map(|v| v as f32)),
-        bc_nll: 0.0,
+        bc_loss: 0.0,
     }
 }
 

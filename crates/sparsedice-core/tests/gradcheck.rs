@@ -9,6 +9,7 @@
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
+use sparsedice_core::BcLoss;
 use sparsedice_core::actor::{Actor, ActorCache};
 use sparsedice_core::bc::bc_loss_grad;
 use sparsedice_core::case::term_coefs;
@@ -269,7 +270,12 @@ fn sparsedice_single_terms() {
 
 #[test]
 fn bc_gradient() {
-    let w = world(7);
+    bc_gradient_for(BcLoss::Nll, 7);
+    bc_gradient_for(BcLoss::Mse, 8);
+}
+
+fn bc_gradient_for(kind: BcLoss, seed: u64) {
+    let w = world(seed);
     let a_star: Vec<f64> = w.data[4]
         .iter()
         .enumerate()
@@ -283,6 +289,7 @@ fn bc_gradient() {
             pi,
             &w.data[0],
             &a_star,
+            kind,
             1e-6,
             ORTH_W,
             &mut cache,
@@ -311,8 +318,37 @@ fn bc_gradient() {
         .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
     assert!(
         scale > 1e-3 && err <= 1e-6 * scale,
-        "bc: err {err:.3e}, scale {scale:.3e}"
+        "bc {kind:?}: err {err:.3e}, scale {scale:.3e}"
     );
+    if kind == BcLoss::Mse {
+        // The loss is the mean squared error of the mode action.
+        let (mut o, mut h) = (vec![0.0; 2 * A], Vec::new());
+        let mse: f64 = (0..B)
+            .map(|i| {
+                w.pi.net
+                    .forward_row(&w.data[0][i * S..(i + 1) * S], &mut h, &mut o);
+                (0..A)
+                    .map(|j| (o[j].tanh() - a_star[i * A + j]).powi(2))
+                    .sum::<f64>()
+            })
+            .sum::<f64>()
+            / B as f64;
+        let mut cache = ActorCache::new(B, S, H, A);
+        let mut g2 = Mlp::zeros(w.pi.net.dims, true);
+        let (l, _) = bc_loss_grad(
+            &w.pi,
+            &w.data[0],
+            &a_star,
+            kind,
+            1e-6,
+            0.0,
+            &mut cache,
+            &mut Vec::new(),
+            &mut g2,
+        );
+        assert!(mse > 1e-3 && (l - mse).abs() < 1e-12, "mse {l} vs {mse}");
+        return;
+    }
     // The loss is the mean negative log-likelihood the actor reports.
     let mut scratch = Vec::new();
     let mean_lp: f64 = (0..B)
@@ -332,6 +368,7 @@ fn bc_gradient() {
         &w.pi,
         &w.data[0],
         &a_star,
+        kind,
         1e-6,
         0.0,
         &mut cache,

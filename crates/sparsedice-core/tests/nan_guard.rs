@@ -42,7 +42,7 @@ fn nan_in_actor_is_reported() {
         .update(&Data::new(0).batch())
         .expect_err("inf must be caught");
     assert!(
-        matches!(&err, CoreError::NonFinite { step: 1, what } if what.contains("bc_nll")),
+        matches!(&err, CoreError::NonFinite { step: 1, what } if what.contains("bc_loss")),
         "{err}"
     );
 }

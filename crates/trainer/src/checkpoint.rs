@@ -3,7 +3,7 @@
 //! loop RNG, counters, normalization, the training env's exact snapshot, the interval
 //! accumulators of the next metrics row, and the metrics file length.
 //!
-//! File layout: magic `SDCKPT01`, payload length (u64 LE), sha256 of the payload, bincode
+//! File layout: magic `SDCKPT02` (the last two digits are the layout version), payload length (u64 LE), sha256 of the payload, bincode
 //! payload. Written atomically (temp, fsync, rename, fsync dir).
 
 use crate::atomic;
@@ -16,7 +16,7 @@ use sha2::{Digest, Sha256};
 use sparsedice_core::Learner;
 use std::path::Path;
 
-const MAGIC: &[u8; 8] = b"SDCKPT01";
+const MAGIC: &[u8; 8] = b"SDCKPT02";
 
 /// Counters and accumulators of the training loop.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -33,6 +33,9 @@ pub struct LoopState {
     /// Accumulators of the next metrics row.
     pub nu_loss_sum: f64,
     pub pi_loss_sum: f64,
+    /// Sums and counts of `metrics::LOSS_COLUMNS[2..]` over the interval.
+    pub loss_sums: Vec<f64>,
+    pub loss_counts: Vec<u64>,
     pub interval_updates: u64,
     pub train_return_sum: f64,
     pub train_episodes_in_interval: u64,
@@ -58,6 +61,8 @@ pub struct Checkpoint {
     pub state: LoopState,
     /// Bytes of metrics.csv that belong to this checkpoint (the rest is cut on resume).
     pub metrics_len: u64,
+    /// Bytes of losses.csv that belong to this checkpoint.
+    pub losses_len: u64,
 }
 
 impl Checkpoint {
@@ -80,6 +85,14 @@ impl Checkpoint {
             message,
         };
         let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
+        if bytes.len() >= 8 && bytes[..6] == MAGIC[..6] && bytes[..8] != MAGIC[..] {
+            return Err(bad(format!(
+                "written by another checkpoint layout ({}; this build reads {}): \
+                 restart the run in a new directory",
+                String::from_utf8_lossy(&bytes[..8]),
+                String::from_utf8_lossy(MAGIC)
+            )));
+        }
         if bytes.len() < 48 || &bytes[..8] != MAGIC {
             return Err(bad(
                 "not a sparsedice checkpoint (bad magic or too short)".into()
@@ -99,5 +112,40 @@ impl Checkpoint {
             return Err(bad("checksum mismatch (corrupted file)".into()));
         }
         bincode::deserialize(payload).map_err(|e| bad(format!("deserialize: {e}")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load_bytes(name: &str, bytes: &[u8]) -> String {
+        let p = std::env::temp_dir().join(format!("ckpt-{}-{name}", std::process::id()));
+        std::fs::write(&p, bytes).unwrap();
+        let msg = match Checkpoint::load(&p) {
+            Ok(_) => "loaded".to_string(),
+            Err(e) => e.to_string(),
+        };
+        std::fs::remove_file(&p).unwrap();
+        msg
+    }
+
+    #[test]
+    fn refuses_foreign_old_and_corrupt_files() {
+        let mut old = b"SDCKPT01".to_vec();
+        old.extend([0u8; 60]);
+        let m = load_bytes("old", &old);
+        assert!(m.contains("another checkpoint layout (SDCKPT01"), "{m}");
+        let m = load_bytes(
+            "foreign",
+            b"PK\x03\x04 not a checkpoint at all, just bytes.............",
+        );
+        assert!(m.contains("not a sparsedice checkpoint"), "{m}");
+        let mut bad = MAGIC.to_vec();
+        bad.extend(4u64.to_le_bytes());
+        bad.extend([0u8; 32]);
+        bad.extend([1, 2, 3, 4]);
+        let m = load_bytes("sum", &bad);
+        assert!(m.contains("checksum mismatch"), "{m}");
     }
 }

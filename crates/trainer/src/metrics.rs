@@ -24,6 +24,28 @@ pub const COLUMNS: [&str; 14] = [
     "wall_s",
 ];
 
+/// `losses.csv`: the mean of every loss term over the updates since the previous row
+/// (one row per evaluation, like metrics.csv); a term the algorithm does not compute is empty.
+pub const LOSS_COLUMNS: [&str; 17] = [
+    "env_step",
+    "update",
+    "nu_loss",
+    "pi_loss",
+    "dice_nonlinear",
+    "dice_linear",
+    "dice_loss",
+    "grad_penalty",
+    "orth_reg",
+    "bc_loss",
+    "expert_contrastive",
+    "rb_contrastive",
+    "rb_expert",
+    "expert_mean",
+    "bellman",
+    "bc",
+    "self_imitation",
+];
+
 /// Columns that depend on the machine's speed, not on the run.
 pub const TIMING_COLUMNS: [&str; 2] = ["updates_per_s", "wall_s"];
 
@@ -43,6 +65,8 @@ pub struct Row {
     pub env_warnings: u64,
     pub updates_per_s: f64,
     pub wall_s: f64,
+    /// Means of `LOSS_COLUMNS[2..]` (None: not computed by this algorithm, or no updates).
+    pub losses: Vec<Option<f64>>,
 }
 
 /// Statistics of one evaluation (population std, as numpy's default).
@@ -95,9 +119,20 @@ impl Row {
             self.wall_s
         )
     }
+
+    /// This row's line of `losses.csv`.
+    pub fn losses_csv(&self) -> String {
+        let mut line = format!("{},{}", self.env_step, self.update);
+        for k in 0..LOSS_COLUMNS.len() - 2 {
+            line.push(',');
+            line.push_str(&opt(self.losses.get(k).copied().flatten()));
+        }
+        line.push('\n');
+        line
+    }
 }
 
-/// Appends rows; knows its byte length so a checkpoint can record it and a resume can cut
+/// Appends lines under a fixed header; knows its byte length so a checkpoint can record it and a resume can cut
 /// the file back to it.
 pub struct MetricsWriter {
     path: PathBuf,
@@ -108,6 +143,11 @@ pub struct MetricsWriter {
 impl MetricsWriter {
     /// Open `path`: fresh (header only) when `keep` is None, else cut back to `keep` bytes.
     pub fn open(path: &Path, keep: Option<u64>) -> Result<MetricsWriter> {
+        Self::open_with(path, &COLUMNS, keep)
+    }
+
+    /// [`MetricsWriter::open`] for a file with these `columns`.
+    pub fn open_with(path: &Path, columns: &[&str], keep: Option<u64>) -> Result<MetricsWriter> {
         let io = |e| TrainError::io(path, e);
         let mut file = OpenOptions::new()
             .read(true)
@@ -123,7 +163,7 @@ impl MetricsWriter {
                     return Err(TrainError::RunDir {
                         path: path.to_path_buf(),
                         message: format!(
-                            "metrics file has {have} bytes but the checkpoint recorded {n}; \
+                            "the file has {have} bytes but the checkpoint recorded {n}; \
                              it was truncated or replaced"
                         ),
                     });
@@ -133,7 +173,7 @@ impl MetricsWriter {
             }
             None => {
                 file.set_len(0).map_err(io)?;
-                let header = format!("{}\n", COLUMNS.join(","));
+                let header = format!("{}\n", columns.join(","));
                 file.write_all(header.as_bytes()).map_err(io)?;
                 header.len() as u64
             }
@@ -147,7 +187,10 @@ impl MetricsWriter {
     }
 
     pub fn write(&mut self, row: &Row) -> Result<()> {
-        let line = row.to_csv();
+        self.write_line(&row.to_csv())
+    }
+
+    pub fn write_line(&mut self, line: &str) -> Result<()> {
         self.file
             .write_all(line.as_bytes())
             .map_err(|e| TrainError::io(&self.path, e))?;

@@ -18,7 +18,7 @@ use crate::checkpoint::{Checkpoint, LoopState};
 use crate::config::{Config, algo_name};
 use crate::error::{Result, TrainError};
 use crate::expert::{self, BatchBuffers, ExpertData, encode_obs};
-use crate::metrics::{MetricsWriter, Row};
+use crate::metrics::{LOSS_COLUMNS, MetricsWriter, Row};
 use crate::policy::{self, PolicyFile, Rollouts};
 use crate::registry::EnvRegistry;
 use crate::replay::{ReplayBuffer, absorbing_state};
@@ -98,6 +98,7 @@ struct Run {
     env: Box<dyn Env>,
     state: LoopState,
     metrics: MetricsWriter,
+    losses: MetricsWriter,
     last_checkpoint: String,
     session_start: Instant,
     session_wall_base: f64,
@@ -111,6 +112,7 @@ impl Run {
 
     fn checkpoint(&mut self, env_step: u64) -> Result<()> {
         let metrics_len = self.metrics.sync()?;
+        let losses_len = self.losses.sync()?;
         self.state.wall_s = self.wall_s();
         let ck = Checkpoint {
             config_yaml: self.cfg.to_yaml()?,
@@ -123,6 +125,7 @@ impl Run {
             env: (self.cfg.algo != Algo::Bc).then(|| self.env.snapshot()),
             state: self.state.clone(),
             metrics_len,
+            losses_len,
         };
         ck.save(&self.dir.checkpoint())?;
         self.last_checkpoint =
@@ -186,7 +189,15 @@ impl Run {
             env_warnings: s.env_warnings,
             updates_per_s: if dt > 0.0 { n as f64 / dt } else { 0.0 },
             wall_s: wall,
+            losses: s
+                .loss_sums
+                .iter()
+                .zip(&s.loss_counts)
+                .map(|(&sum, &c)| (c > 0).then(|| sum / c as f64))
+                .collect(),
         };
+        s.loss_sums.fill(0.0);
+        s.loss_counts.fill(0);
         s.nu_loss_sum = 0.0;
         s.pi_loss_sum = 0.0;
         s.interval_updates = 0;
@@ -217,6 +228,7 @@ impl Run {
             return Err(self.diverged(format!("evaluation return is {}", row.eval.return_mean)));
         }
         self.metrics.write(&row)?;
+        self.losses.write_line(&row.losses_csv())?;
         let ret = row.eval.return_mean;
         let mut pf = self.policy_file(&p.actor, Some(ret));
         pf.env_step = row.env_step;
@@ -297,13 +309,20 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
                 })?;
             }
             let metrics = MetricsWriter::open(&dir.metrics(), Some(ck.metrics_len))?;
+            let losses = MetricsWriter::open_with(
+                &dir.file("losses.csv"),
+                &LOSS_COLUMNS,
+                Some(ck.losses_len),
+            )?;
             let label = format!(
                 "{} at env step {}",
                 dir.checkpoint().display(),
                 ck.state.env_step
             );
             note_session(&dir, ck.state.env_step)?;
-            (ck.learner, ck.replay, ck.rng, ck.state, metrics, label)
+            (
+                ck.learner, ck.replay, ck.rng, ck.state, metrics, losses, label,
+            )
         }
         None => {
             std::fs::write(dir.file("config.yaml"), cfg.to_yaml()?)
@@ -329,6 +348,8 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
                 obs,
                 nu_loss_sum: 0.0,
                 pi_loss_sum: 0.0,
+                loss_sums: vec![0.0; LOSS_COLUMNS.len() - 2],
+                loss_counts: vec![0; LOSS_COLUMNS.len() - 2],
                 interval_updates: 0,
                 train_return_sum: 0.0,
                 train_episodes_in_interval: 0,
@@ -338,11 +359,12 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
                 best_eval_return: None,
             };
             let metrics = MetricsWriter::open(&dir.metrics(), None)?;
+            let losses = MetricsWriter::open_with(&dir.file("losses.csv"), &LOSS_COLUMNS, None)?;
             let rng = Pcg64::seed_from_u64(cfg.seed ^ LOOP_STREAM);
-            (learner, replay, rng, state, metrics, String::new())
+            (learner, replay, rng, state, metrics, losses, String::new())
         }
     };
-    let (learner, replay, rng, state, metrics, last_checkpoint) = run_parts;
+    let (learner, replay, rng, state, metrics, losses, last_checkpoint) = run_parts;
     let fresh = last_checkpoint.is_empty();
     let session_wall_base = state.wall_s;
     let mut run = Run {
@@ -355,6 +377,7 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
         env,
         state,
         metrics,
+        losses,
         last_checkpoint,
         session_start: Instant::now(),
         session_wall_base,
@@ -601,6 +624,22 @@ fn update(run: &mut Run, bc: bool, buffers: &mut BatchBuffers, opts: &TrainOptio
     let s = &mut run.state;
     s.nu_loss_sum += stats.nu_loss as f64;
     s.pi_loss_sum += stats.pi_loss as f64;
+    let bc = run.cfg.algo == Algo::Bc;
+    for (name, v) in stats.named() {
+        // Each algorithm's own terms only (the others are reported as 0 by the learner).
+        let own = if bc {
+            matches!(name, "pi_loss" | "orth_reg" | "bc_loss")
+        } else {
+            name != "bc_loss"
+        };
+        if !own {
+            continue;
+        }
+        if let Some(k) = LOSS_COLUMNS[2..].iter().position(|&c| c == name) {
+            s.loss_sums[k] += v as f64;
+            s.loss_counts[k] += 1;
+        }
+    }
     s.interval_updates += 1;
     Ok(())
 }
