@@ -3,3 +3,4 @@
 
 pub mod bindings;
 pub mod fetch;
+pub mod plot;

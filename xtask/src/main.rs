@@ -4,6 +4,8 @@
 //!   record the ValueDICE expert files (see `xtask::fetch`).
 //! - `gen-bindings [--header-dir DIR] [--out FILE] [--check]`: regenerate the committed MuJoCo
 //!   bindings with bindgen (needs libclang: Debian `libclang1-14 libclang-common-14-dev`).
+//! - `plot LABEL=DIR[,DIR]... [--x update|env_step] [--expert R] [--title T] --out FILE.svg`:
+//!   learning curves from run directories (see `xtask::plot`).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -35,6 +37,23 @@ enum Task {
         /// Fetch again even if a verified copy is present.
         #[arg(long)]
         force: bool,
+    },
+    /// Learning curves (evaluation return) of run directories as an SVG; several
+    /// comma-separated directories in one series are drawn as mean and min-max band.
+    Plot {
+        /// LABEL=DIR[,DIR...] (repeatable), e.g. "SparseDice P(20)=runs/a,runs/b".
+        #[arg(required = true, value_name = "LABEL=DIRS")]
+        series: Vec<String>,
+        /// x axis: a metrics.csv column, `update` or `env_step`.
+        #[arg(long, default_value = "update")]
+        x: String,
+        /// Draw a dashed line at this return, labelled "expert".
+        #[arg(long, value_name = "RETURN")]
+        expert: Option<f64>,
+        #[arg(long, default_value = "")]
+        title: String,
+        #[arg(long, value_name = "FILE")]
+        out: PathBuf,
     },
     /// Regenerate crates/mujoco-sys/src/bindings.rs from MuJoCo's headers (bindgen + libclang).
     GenBindings {
@@ -89,8 +108,45 @@ fn gen_bindings(header_dir: &Path, out: &Path, check: bool) -> ExitCode {
     }
 }
 
+fn plot(series: &[String], x: &str, expert: Option<f64>, title: &str, out: &Path) -> ExitCode {
+    let loaded: Result<Vec<_>, _> = series
+        .iter()
+        .map(|s| xtask::plot::load_series(s, x))
+        .collect();
+    let loaded = match loaded {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let hlines: Vec<(f64, String)> = expert
+        .map(|r| (r, format!("expert {r}")))
+        .into_iter()
+        .collect();
+    let x_label = if x == "env_step" { "env steps" } else { x };
+    let svg = xtask::plot::render(&loaded, &hlines, title, x_label);
+    match std::fs::write(out, svg) {
+        Ok(()) => {
+            println!("wrote {}", out.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {}: {e}", out.display());
+            ExitCode::FAILURE
+        }
+    }
+}
+
 fn main() -> ExitCode {
     match Cli::parse().task {
+        Task::Plot {
+            series,
+            x,
+            expert,
+            title,
+            out,
+        } => plot(&series, &x, expert, &title, &out),
         Task::GenBindings {
             header_dir,
             out,

@@ -1,4 +1,5 @@
-//! `updatebench --algo valuedice|sparsedice --dims hopper|ant --updates N [--threads 1|2]`:
+//! `updatebench --algo valuedice|sparsedice --dims hopper|ant --updates N [--threads 1|2]
+//! [--weights w1,…,w7]`:
 //! times the full learner update (noise, forward, backward, Adam, targets) at batch 256,
 //! hidden 256 on random data, and prints `updates_per_s=…`, the GEMM GFLOP/s achieved and a
 //! per-phase profile.
@@ -42,6 +43,9 @@ struct Args {
     batch: usize,
     #[arg(long, default_value_t = 256)]
     hidden: usize,
+    /// SparseDice weights of terms 1..7, comma-separated (default: HyperParams' defaults).
+    #[arg(long, value_delimiter = ',', num_args = 7)]
+    weights: Option<Vec<f64>>,
     /// Untimed updates first (page faults, caches, first-touch allocation).
     #[arg(long, default_value_t = 10)]
     warmup: usize,
@@ -58,11 +62,23 @@ fn main() -> ExitCode {
         AlgoArg::Sparsedice => Algo::SparseDice,
         AlgoArg::Bc => Algo::Bc,
     };
-    let hp = HyperParams {
+    let mut hp = HyperParams {
         hidden: a.hidden,
         threads: a.threads,
         ..HyperParams::default()
     };
+    if let Some(w) = &a.weights {
+        let wt = &mut hp.weights;
+        [
+            wt.expert_contrastive,
+            wt.rb_contrastive,
+            wt.rb_expert,
+            wt.expert_mean,
+            wt.bellman,
+            wt.bc,
+            wt.self_imitation,
+        ] = [w[0], w[1], w[2], w[3], w[4], w[5], w[6]];
+    }
     let mut learner = match Learner::new(algo, obs, act, &hp, 0) {
         Ok(l) => l,
         Err(e) => {

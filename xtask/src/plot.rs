@@ -1,0 +1,333 @@
+//! `cargo xtask plot`: learning curves (evaluation return against updates or env steps) from
+//! run directories' `metrics.csv`, as one self-contained SVG — the paper's figures.
+//!
+//! Each series is `LABEL=DIR[,DIR…]`; several directories (seeds) are drawn as their mean with
+//! a min–max band over the x values they share.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Csv { path: PathBuf, message: String },
+    #[error("series `{0}`: expected LABEL=DIR[,DIR...]")]
+    Spec(String),
+    #[error("series `{label}`: its runs share no {x} values")]
+    NoCommonX { label: String, x: String },
+}
+
+/// One curve: `(x, mean, min, max)` points, x ascending.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Series {
+    pub label: String,
+    pub runs: usize,
+    pub points: Vec<(f64, f64, f64, f64)>,
+}
+
+/// `(x, eval_return_mean)` rows of one metrics file.
+pub fn read_curve(metrics: &Path, x: &str) -> Result<Vec<(f64, f64)>, PlotError> {
+    let text = std::fs::read_to_string(metrics).map_err(|source| PlotError::Io {
+        path: metrics.to_path_buf(),
+        source,
+    })?;
+    let bad = |message: String| PlotError::Csv {
+        path: metrics.to_path_buf(),
+        message,
+    };
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .ok_or_else(|| bad(format!("no `{name}` column (header: {})", header.join(","))))
+    };
+    let (cx, cy) = (col(x)?, col("eval_return_mean")?);
+    let mut out = Vec::new();
+    for (i, line) in lines.enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        let num = |c: usize| -> Result<f64, PlotError> {
+            let s = f.get(c).copied().unwrap_or_default();
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| bad(format!("row {}: column {} is `{s}`", i + 1, header[c])))
+        };
+        out.push((num(cx)?, num(cy)?));
+    }
+    // Rows before training share x = 0 (bc: the first rows); keep the last of equal x.
+    out.dedup_by(|later, earlier| {
+        if later.0 == earlier.0 {
+            *earlier = *later;
+            true
+        } else {
+            false
+        }
+    });
+    Ok(out)
+}
+
+/// Parse `LABEL=DIR[,DIR…]` and read the runs' curves into one series.
+pub fn load_series(spec: &str, x: &str) -> Result<Series, PlotError> {
+    let (label, dirs) = spec
+        .split_once('=')
+        .filter(|(l, d)| !l.is_empty() && !d.is_empty())
+        .ok_or_else(|| PlotError::Spec(spec.to_string()))?;
+    let curves = dirs
+        .split(',')
+        .map(|d| read_curve(&Path::new(d).join("metrics.csv"), x))
+        .collect::<Result<Vec<_>, _>>()?;
+    let points = combine(&curves);
+    if points.is_empty() {
+        return Err(PlotError::NoCommonX {
+            label: label.into(),
+            x: x.into(),
+        });
+    }
+    Ok(Series {
+        label: label.into(),
+        runs: curves.len(),
+        points,
+    })
+}
+
+/// Mean, min and max over the runs at every x all of them have.
+pub fn combine(curves: &[Vec<(f64, f64)>]) -> Vec<(f64, f64, f64, f64)> {
+    let Some(first) = curves.first() else {
+        return Vec::new();
+    };
+    first
+        .iter()
+        .filter_map(|&(x, _)| {
+            let ys: Vec<f64> = curves
+                .iter()
+                .filter_map(|c| c.iter().find(|p| p.0 == x).map(|p| p.1))
+                .collect();
+            (ys.len() == curves.len()).then(|| {
+                let mean = ys.iter().sum::<f64>() / ys.len() as f64;
+                let lo = ys.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                (x, mean, lo, hi)
+            })
+        })
+        .collect()
+}
+
+const COLORS: [&str; 8] = [
+    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf",
+];
+
+/// "Nice" tick step for a range (1, 2 or 5 × 10^k, about 5 ticks).
+fn tick_step(span: f64) -> f64 {
+    let raw = (span / 5.0).max(f64::MIN_POSITIVE);
+    let p = 10f64.powf(raw.log10().floor());
+    [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * p)
+        .find(|&s| s >= raw)
+        .unwrap_or(10.0 * p)
+}
+
+/// x ticks in thousands (`5k`) once they are multiples of 1000; y ticks plain.
+fn fmt_tick(v: f64, thousands: bool) -> String {
+    if thousands && v != 0.0 && v % 1000.0 == 0.0 {
+        format!("{}k", v / 1e3)
+    } else {
+        format!("{v}")
+    }
+}
+
+/// The SVG: one line per series (band when it has several runs), optional horizontal
+/// reference lines `(y, label)` (e.g. the expert's return), axes with ticks, and a legend.
+pub fn render(series: &[Series], hlines: &[(f64, String)], title: &str, x_label: &str) -> String {
+    let (w, h, ml, mr, mt, mb) = (760.0, 440.0, 70.0, 190.0, 36.0, 50.0);
+    let (pw, ph) = (w - ml - mr, h - mt - mb);
+    let pts = series.iter().flat_map(|s| s.points.iter());
+    let xmax = pts.clone().map(|p| p.0).fold(1.0f64, f64::max);
+    let ys = pts
+        .flat_map(|p| [p.2, p.3])
+        .chain(hlines.iter().map(|l| l.0));
+    let ymax = ys.clone().fold(1.0f64, f64::max) * 1.05;
+    let ymin = ys.fold(0.0f64, f64::min);
+    let sx = |x: f64| ml + pw * x / xmax;
+    let sy = |y: f64| mt + ph * (1.0 - (y - ymin) / (ymax - ymin));
+    let mut o = String::new();
+    let _ = writeln!(
+        o,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = writeln!(o, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
+    let _ = writeln!(
+        o,
+        r#"<text x="{}" y="22" font-size="14" text-anchor="middle">{}</text>"#,
+        ml + pw / 2.0,
+        xml(title)
+    );
+    let (xs, ysp) = (tick_step(xmax), tick_step(ymax - ymin));
+    let mut t = 0.0;
+    while t <= xmax * 1.0001 {
+        let x = sx(t);
+        let _ = writeln!(
+            o,
+            r##"<line x1="{x:.1}" y1="{}" x2="{x:.1}" y2="{}" stroke="#e5e5e5"/><text x="{x:.1}" y="{}" text-anchor="middle">{}</text>"##,
+            mt,
+            mt + ph,
+            mt + ph + 16.0,
+            fmt_tick(t, xs >= 1000.0)
+        );
+        t += xs;
+    }
+    let mut t = (ymin / ysp).ceil() * ysp;
+    while t <= ymax {
+        let y = sy(t);
+        let _ = writeln!(
+            o,
+            r##"<line x1="{ml}" y1="{y:.1}" x2="{}" y2="{y:.1}" stroke="#e5e5e5"/><text x="{}" y="{:.1}" text-anchor="end">{}</text>"##,
+            ml + pw,
+            ml - 6.0,
+            y + 4.0,
+            fmt_tick(t, false)
+        );
+        t += ysp;
+    }
+    let _ = writeln!(
+        o,
+        r#"<rect x="{ml}" y="{mt}" width="{pw}" height="{ph}" fill="none" stroke="black"/>"#
+    );
+    let _ = writeln!(
+        o,
+        r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
+        ml + pw / 2.0,
+        h - 12.0,
+        xml(x_label)
+    );
+    let _ = writeln!(
+        o,
+        r#"<text transform="translate(18 {}) rotate(-90)" text-anchor="middle">evaluation return</text>"#,
+        mt + ph / 2.0
+    );
+    for (y, label) in hlines {
+        let _ = writeln!(
+            o,
+            r##"<line x1="{ml}" y1="{0:.1}" x2="{1}" y2="{0:.1}" stroke="#555" stroke-dasharray="6 4"/><text x="{2}" y="{3:.1}" fill="#555">{4}</text>"##,
+            sy(*y),
+            ml + pw,
+            ml + 6.0,
+            sy(*y) - 5.0,
+            xml(label)
+        );
+    }
+    for (k, s) in series.iter().enumerate() {
+        let c = COLORS[k % COLORS.len()];
+        if s.runs > 1 {
+            let mut band: Vec<String> = s
+                .points
+                .iter()
+                .map(|p| format!("{:.1},{:.1}", sx(p.0), sy(p.3)))
+                .collect();
+            band.extend(
+                s.points
+                    .iter()
+                    .rev()
+                    .map(|p| format!("{:.1},{:.1}", sx(p.0), sy(p.2))),
+            );
+            let _ = writeln!(
+                o,
+                r#"<polygon points="{}" fill="{c}" fill-opacity="0.15" stroke="none"/>"#,
+                band.join(" ")
+            );
+        }
+        let line: Vec<String> = s
+            .points
+            .iter()
+            .map(|p| format!("{:.1},{:.1}", sx(p.0), sy(p.1)))
+            .collect();
+        let _ = writeln!(
+            o,
+            r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="2"/>"#,
+            line.join(" ")
+        );
+        let ly = mt + 14.0 + 18.0 * k as f64;
+        let runs = if s.runs > 1 {
+            format!(" ({} runs)", s.runs)
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            o,
+            r#"<line x1="{0}" y1="{1:.1}" x2="{2}" y2="{1:.1}" stroke="{c}" stroke-width="3"/><text x="{3}" y="{4:.1}">{5}{6}</text>"#,
+            ml + pw + 12.0,
+            ly,
+            ml + pw + 32.0,
+            ml + pw + 38.0,
+            ly + 4.0,
+            xml(&s.label),
+            runs
+        );
+    }
+    o.push_str("</svg>\n");
+    o
+}
+
+fn xml(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn combine_averages_shared_x_only() {
+        let a = vec![(0.0, 10.0), (5.0, 20.0), (10.0, 30.0)];
+        let b = vec![(0.0, 30.0), (5.0, 40.0)];
+        let c = combine(&[a, b]);
+        assert_eq!(c, vec![(0.0, 20.0, 10.0, 30.0), (5.0, 30.0, 20.0, 40.0)]);
+    }
+
+    #[test]
+    fn reads_metrics_and_names_bad_rows() {
+        let d = std::env::temp_dir().join(format!("plot-test-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let p = d.join("metrics.csv");
+        std::fs::write(
+            &p,
+            "env_step,update,eval_return_mean\n0,0,5\n500,0,6\n1000,5,7.5\n",
+        )
+        .unwrap();
+        assert_eq!(
+            read_curve(&p, "update").unwrap(),
+            vec![(0.0, 6.0), (5.0, 7.5)]
+        );
+        let s = load_series(&format!("run={}", d.display()), "env_step").unwrap();
+        assert_eq!(s.points.len(), 3);
+        let svg = render(&[s], &[(7.0, "expert".into())], "t", "env steps");
+        assert_eq!(svg.matches("<polyline").count(), 1);
+        assert!(svg.contains("expert") && svg.ends_with("</svg>\n"));
+        std::fs::write(&p, "env_step,update,eval_return_mean\n0,0,NaN\n").unwrap();
+        let e = read_curve(&p, "update").unwrap_err().to_string();
+        assert!(e.contains("row 1") && e.contains("eval_return_mean"), "{e}");
+        let e = read_curve(&p, "episodes").unwrap_err().to_string();
+        assert!(e.contains("no `episodes` column"), "{e}");
+        assert!(matches!(
+            load_series("nolabel", "update"),
+            Err(PlotError::Spec(_))
+        ));
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn ticks_are_round() {
+        assert_eq!(tick_step(4000.0), 1000.0);
+        assert_eq!(tick_step(35000.0), 10000.0);
+        assert_eq!(tick_step(9.0), 2.0);
+    }
+}
