@@ -1,6 +1,7 @@
 # Ant, sparsedice, at the reference budgets (1e5 env steps, 5 updates per step = 5e5 updates).
-# SparseDice: ValueDICE + the seven regularizers (weights under learner.weights) and a
-# sigmoid on nu.
+# SparseDice: ValueDICE + the regularizers (weights under learner.weights) and a sigmoid on
+# nu. The default weights and pi_lr are the Hopper reduced-budget ablation's pick (README,
+# "Learning"); the paper gives none.
 # Every key is documented in docs/trainer.md; omitted keys take their defaults.
 env: Ant
 algo: sparsedice
@@ -23,8 +24,13 @@ eval_episodes: 10
 checkpoint_interval: 10_000
 out_dir: runs
 env_options: {ant_contact_forces: true}   # the 111-dim ValueDICE Ant-v2 layout
-# Learner hyper-parameters (sparsedice-core's HyperParams; defaults in docs/trainer.md), e.g.
-# learner:
+# Learner hyper-parameters (sparsedice-core's HyperParams; defaults in README), e.g. the
+# seven terms of the paper, all on:
 #   weights: {expert_contrastive: 1, rb_contrastive: 1, rb_expert: 1, expert_mean: 1,
 #             bellman: 1, bc: 1, self_imitation: 1}   # 0 disables a term
-#   tau: 0.005
+learner:
+  # The policy's rate: ValueDICE's 1e-5 is too slow for the expert-imitation term to act.
+  pi_lr: 3e-4
+  # defaults: {expert_contrastive: 0, rb_contrastive: 0, rb_expert: 0, expert_mean: 1,
+  #            bellman: 1, bc: 10, self_imitation: 0}
+  tau: 0.005

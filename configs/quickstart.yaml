@@ -22,3 +22,4 @@ eval_episodes: 10
 checkpoint_interval: 5000
 learner:
   hidden: 64
+  pi_lr: 3e-4

@@ -48,32 +48,40 @@ pub struct SparseDiceWeights {
 }
 
 impl Default for SparseDiceWeights {
-    /// All seven on with weight 1 (the paper gives no weights; the ablation picks them).
+    /// The reduced-budget ablation's pick (Hopper, README "Learning"): the policy expert
+    /// imitation at 10, ν's anchoring and Bellman terms at 1; the three hinge terms and the
+    /// self-imitation off (each hurt or did not help there). The paper gives no weights.
     fn default() -> Self {
         SparseDiceWeights {
-            expert_contrastive: 1.0,
-            rb_contrastive: 1.0,
-            rb_expert: 1.0,
+            expert_contrastive: 0.0,
+            rb_contrastive: 0.0,
+            rb_expert: 0.0,
             expert_mean: 1.0,
             bellman: 1.0,
-            bc: 1.0,
-            self_imitation: 1.0,
+            bc: 10.0,
+            self_imitation: 0.0,
         }
     }
 }
 
 impl SparseDiceWeights {
-    pub fn zero() -> Self {
+    /// Every term at weight `w`.
+    pub fn all(w: f64) -> Self {
         SparseDiceWeights {
-            expert_contrastive: 0.0,
-            rb_contrastive: 0.0,
-            rb_expert: 0.0,
-            expert_mean: 0.0,
-            bellman: 0.0,
-            bc: 0.0,
-            self_imitation: 0.0,
+            expert_contrastive: w,
+            rb_contrastive: w,
+            rb_expert: w,
+            expert_mean: w,
+            bellman: w,
+            bc: w,
+            self_imitation: w,
         }
     }
+
+    pub fn zero() -> Self {
+        Self::all(0.0)
+    }
+
     /// In the paper's order 1..7.
     pub fn as_array(&self) -> [f64; 7] {
         [

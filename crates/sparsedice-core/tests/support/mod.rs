@@ -60,6 +60,8 @@ pub fn hp() -> HyperParams {
     HyperParams {
         hidden: 9,
         pi_lr: 1e-3,
+        // Every SparseDice term on, so the tests cover all seven (the defaults switch some off).
+        weights: sparsedice_core::SparseDiceWeights::all(1.0),
         ..HyperParams::default()
     }
 }
