@@ -140,6 +140,32 @@ fn resume_matches(algo: &str) {
         "losses.csv differs after resume"
     );
     assert!(losses(&whole).lines().count() > 2, "losses.csv has no rows");
+    // The last row fills exactly this algorithm's terms (the SparseDice defaults: 4, 5, 6).
+    let text = losses(&whole);
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    assert_eq!(header, trainer::metrics::LOSS_COLUMNS);
+    let last: Vec<&str> = text.lines().last().unwrap().split(',').collect();
+    let filled: Vec<&str> = header[2..]
+        .iter()
+        .zip(&last[2..])
+        .filter(|(_, v)| !v.is_empty())
+        .map(|(h, _)| *h)
+        .collect();
+    let dice = [
+        "nu_loss",
+        "pi_loss",
+        "dice_nonlinear",
+        "dice_linear",
+        "dice_loss",
+        "grad_penalty",
+        "orth_reg",
+    ];
+    let want: Vec<&str> = match algo {
+        "bc" => vec!["pi_loss", "orth_reg", "bc_loss"],
+        "valuedice" => dice.to_vec(),
+        _ => [&dice[..], &["expert_mean", "bellman", "bc"]].concat(),
+    };
+    assert_eq!(filled, want, "{algo}: filled losses.csv columns");
     assert_eq!(
         std::fs::read_to_string(whole.join("policy.json"))
             .unwrap()
