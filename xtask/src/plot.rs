@@ -146,7 +146,14 @@ fn fmt_tick(v: f64, thousands: bool) -> String {
 /// The SVG: one line per series (band when it has several runs), optional horizontal
 /// reference lines `(y, label)` (e.g. the expert's return), axes with ticks, and a legend.
 pub fn render(series: &[Series], hlines: &[(f64, String)], title: &str, x_label: &str) -> String {
-    let (w, h, ml, mr, mt, mb) = (760.0, 440.0, 70.0, 190.0, 36.0, 50.0);
+    // The legend's width follows the longest label (about 7 px per character at 12 px).
+    let longest = series
+        .iter()
+        .map(|s| s.label.chars().count() + if s.runs > 1 { 10 } else { 0 })
+        .max()
+        .unwrap_or(0);
+    let mr = 60.0 + 7.0 * longest as f64;
+    let (w, h, ml, mt, mb) = (570.0 + mr, 440.0, 70.0, 36.0, 50.0);
     let (pw, ph) = (w - ml - mr, h - mt - mb);
     let pts = series.iter().flat_map(|s| s.points.iter());
     let xmax = pts.clone().map(|p| p.0).fold(1.0f64, f64::max);

@@ -44,7 +44,7 @@ struct Args {
     #[arg(long, default_value_t = 256)]
     hidden: usize,
     /// SparseDice weights of terms 1..7, comma-separated (default: HyperParams' defaults).
-    #[arg(long, value_delimiter = ',', num_args = 7)]
+    #[arg(long, value_delimiter = ',')]
     weights: Option<Vec<f64>>,
     /// Untimed updates first (page faults, caches, first-touch allocation).
     #[arg(long, default_value_t = 10)]
@@ -68,6 +68,13 @@ fn main() -> ExitCode {
         ..HyperParams::default()
     };
     if let Some(w) = &a.weights {
+        if w.len() != 7 {
+            eprintln!(
+                "error: --weights needs 7 comma-separated values, got {}",
+                w.len()
+            );
+            return ExitCode::from(2);
+        }
         let wt = &mut hp.weights;
         [
             wt.expert_contrastive,
