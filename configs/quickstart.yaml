@@ -1,9 +1,9 @@
 # Quick start: SparseDice on Hopper from 10 expert trajectories thinned to every 20th step
 # (about 500 examples), 1e4 env steps (45k updates) with 64-unit networks (the reference uses
-# 256: `--set learner.hidden=256`, about 10x slower per update). About 4 CPU-minutes (measured:
-# 4 min of CPU, 16.5 min wall on a heavily shared 2-core machine). With the default regularizer
-# weights it peaked at 210 (step 2000) and ended near 46 (expert: 3722): a smoke-size run that
-# shows the pipeline, not the result; the full budgets are in <env>-sparsedice.yaml.
+# 256: `--set learner.hidden=256`, about 10x slower per update). Measured here: 3.3 min wall
+# (shared 2-core machine); with the default regularizer weights and pi_lr 3e-4 it peaked at
+# 1349 (update 20k) and ended at 638 (expert: 3722): a few-minute run that shows the pipeline
+# and the start of learning; the full budgets are in <env>-sparsedice.yaml.
 #   cargo xtask fetch-demos --env Hopper
 #   cargo run -p trainer -- configs/quickstart.yaml
 # Writes runs/quickstart-s0/ (metrics.csv, policy.json, ...); rerunning resumes or, once
