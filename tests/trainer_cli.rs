@@ -2,7 +2,7 @@
 //! checked), resume after `--stop-after-env-steps` and after SIGINT, exit codes, `trainer eval`.
 
 use sparsedice_tests::{
-    assert_run_dir_complete, datasets_dir, deterministic_rows, scratch, trainer_bin,
+    assert_run_dir_complete, assert_same_curves, datasets_dir, scratch, trainer_bin,
 };
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -148,17 +148,7 @@ fn cli_resume_after_stop_equals_uninterrupted() {
     assert!(stderr(&o).contains("resume"), "{}", stderr(&o));
     let o = trainer(&[c, "--demos-dir", &dd, "--run-dir", p]);
     assert_eq!(code(&o), 0, "{}", stderr(&o));
-    assert_eq!(
-        deterministic_rows(&whole.join("metrics.csv")),
-        deterministic_rows(&parts.join("metrics.csv"))
-    );
-    let losses = |d: &Path| std::fs::read_to_string(d.join("losses.csv")).unwrap();
-    assert_eq!(
-        losses(&whole),
-        losses(&parts),
-        "losses.csv differs after resume"
-    );
-    assert!(losses(&whole).lines().count() > 2, "losses.csv has no rows");
+    assert_same_curves(&whole, &parts);
     let a = trainer::Checkpoint::load(&whole.join("checkpoint.bin")).unwrap();
     let b = trainer::Checkpoint::load(&parts.join("checkpoint.bin")).unwrap();
     assert!(bincode::serialize(&a.learner).unwrap() == bincode::serialize(&b.learner).unwrap());

@@ -2,7 +2,7 @@
 //! divergence, absorbing transitions, and the errors a user meets.
 
 use sparsedice_tests::{
-    assert_run_dir_complete, deterministic_rows, registry_with_point, scratch, write_point_demos,
+    assert_run_dir_complete, assert_same_curves, registry_with_point, scratch, write_point_demos,
 };
 use std::path::{Path, PathBuf};
 use trainer::{Checkpoint, Config, Outcome, TrainError, TrainOptions, train};
@@ -129,17 +129,8 @@ fn resume_matches(algo: &str) {
     assert!(ra == rb, "{algo}: replay buffer differs after resume");
     assert_eq!(ca.state.env_step, cb.state.env_step);
     assert_eq!(ca.state.obs, cb.state.obs);
-    assert_eq!(
-        deterministic_rows(&whole.join("metrics.csv")),
-        deterministic_rows(&parts.join("metrics.csv"))
-    );
+    assert_same_curves(&whole, &parts);
     let losses = |d: &Path| std::fs::read_to_string(d.join("losses.csv")).unwrap();
-    assert_eq!(
-        losses(&whole),
-        losses(&parts),
-        "losses.csv differs after resume"
-    );
-    assert!(losses(&whole).lines().count() > 2, "losses.csv has no rows");
     // The last row fills exactly this algorithm's terms (the SparseDice defaults: 4, 5, 6).
     let text = losses(&whole);
     let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
@@ -151,19 +142,12 @@ fn resume_matches(algo: &str) {
         .filter(|(_, v)| !v.is_empty())
         .map(|(h, _)| *h)
         .collect();
-    let dice = [
-        "nu_loss",
-        "pi_loss",
-        "dice_nonlinear",
-        "dice_linear",
-        "dice_loss",
-        "grad_penalty",
-        "orth_reg",
-    ];
+    // nu_loss … orth_reg
+    let dice = &trainer::metrics::LOSS_COLUMNS[2..9];
     let want: Vec<&str> = match algo {
         "bc" => vec!["pi_loss", "orth_reg", "bc_loss"],
         "valuedice" => dice.to_vec(),
-        _ => [&dice[..], &["expert_mean", "bellman", "bc"]].concat(),
+        _ => [dice, &["expert_mean", "bellman", "bc"]].concat(),
     };
     assert_eq!(filled, want, "{algo}: filled losses.csv columns");
     assert_eq!(

@@ -97,6 +97,22 @@ pub fn deterministic_rows(path: &Path) -> Vec<Vec<String>> {
         .collect()
 }
 
+/// The deterministic columns of metrics.csv and all of losses.csv are equal in two run
+/// directories (an uninterrupted and a resumed run), and losses.csv has rows.
+pub fn assert_same_curves(whole: &Path, parts: &Path) {
+    assert_eq!(
+        deterministic_rows(&whole.join("metrics.csv")),
+        deterministic_rows(&parts.join("metrics.csv"))
+    );
+    let losses = |d: &Path| std::fs::read_to_string(d.join("losses.csv")).unwrap();
+    assert_eq!(
+        losses(whole),
+        losses(parts),
+        "losses.csv differs after resume"
+    );
+    assert!(losses(whole).lines().count() > 2, "losses.csv has no rows");
+}
+
 /// A point in the plane that the agent steers: obs = position (2), action = velocity in
 /// [-1, 1]² (scaled by 0.25), reward 1 − |x|₁, terminated when it leaves [-2, 2]², truncated
 /// at `LIMIT` steps. Pure Rust: the extension point for library users, and fast.

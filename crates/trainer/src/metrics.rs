@@ -239,6 +239,20 @@ mod tests {
     }
 
     #[test]
+    fn loss_columns_are_the_learners_names() {
+        // Every name the learner reports has a column, and no column is unknown to it.
+        let stats = sparsedice_core::UpdateStats {
+            sd: [Some(0.0); 7],
+            ..Default::default()
+        };
+        let mut names: Vec<&str> = stats.named().iter().map(|(n, _)| *n).collect();
+        let mut cols = LOSS_COLUMNS[2..].to_vec();
+        names.sort_unstable();
+        cols.sort_unstable();
+        assert_eq!(names, cols);
+    }
+
+    #[test]
     fn cut_back_on_resume() {
         let dir = std::env::temp_dir().join(format!("metrics-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
