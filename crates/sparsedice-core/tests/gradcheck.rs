@@ -320,51 +320,11 @@ fn bc_gradient_for(kind: BcLoss, seed: u64) {
         scale > 1e-3 && err <= 1e-6 * scale,
         "bc {kind:?}: err {err:.3e}, scale {scale:.3e}"
     );
-    if kind == BcLoss::Mse {
-        // The loss is the mean squared error of the mode action.
-        let (mut o, mut h) = (vec![0.0; 2 * A], Vec::new());
-        let mse: f64 = (0..B)
-            .map(|i| {
-                w.pi.net
-                    .forward_row(&w.data[0][i * S..(i + 1) * S], &mut h, &mut o);
-                (0..A)
-                    .map(|j| (o[j].tanh() - a_star[i * A + j]).powi(2))
-                    .sum::<f64>()
-            })
-            .sum::<f64>()
-            / B as f64;
-        let mut cache = ActorCache::new(B, S, H, A);
-        let mut g2 = Mlp::zeros(w.pi.net.dims, true);
-        let (l, _) = bc_loss_grad(
-            &w.pi,
-            &w.data[0],
-            &a_star,
-            kind,
-            1e-6,
-            0.0,
-            &mut cache,
-            &mut Vec::new(),
-            &mut g2,
-        );
-        assert!(mse > 1e-3 && (l - mse).abs() < 1e-12, "mse {l} vs {mse}");
-        return;
-    }
-    // The loss is the mean negative log-likelihood the actor reports.
-    let mut scratch = Vec::new();
-    let mean_lp: f64 = (0..B)
-        .map(|i| {
-            w.pi.log_prob_row(
-                &w.data[0][i * S..(i + 1) * S],
-                &a_star[i * A..(i + 1) * A],
-                1e-6,
-                &mut scratch,
-            )
-        })
-        .sum::<f64>()
-        / B as f64;
-    let mut g2 = Mlp::zeros(w.pi.net.dims, true);
+    // The reported loss (orth off) is the specified objective, computed independently.
     let mut cache = ActorCache::new(B, S, H, A);
-    let (nll, _) = bc_loss_grad(
+    let mut g2 = Mlp::zeros(w.pi.net.dims, true);
+    let mut scratch = Vec::new();
+    let (value, _) = bc_loss_grad(
         &w.pi,
         &w.data[0],
         &a_star,
@@ -375,10 +335,23 @@ fn bc_gradient_for(kind: BcLoss, seed: u64) {
         &mut scratch,
         &mut g2,
     );
+    let rows = |i: usize| (&w.data[0][i * S..(i + 1) * S], &a_star[i * A..(i + 1) * A]);
+    let (mut o, mut h) = (vec![0.0; 2 * A], Vec::new());
+    let per_row = |i: usize| -> f64 {
+        let (s, a) = rows(i);
+        match kind {
+            BcLoss::Mse => {
+                w.pi.net.forward_row(s, &mut h, &mut o);
+                (0..A).map(|j| (o[j].tanh() - a[j]).powi(2)).sum()
+            }
+            BcLoss::Nll => -w.pi.log_prob_row(s, a, 1e-6, &mut scratch),
+        }
+    };
+    let want = (0..B).map(per_row).sum::<f64>() / B as f64;
+    let tol = if kind == BcLoss::Mse { 1e-12 } else { 1e-10 };
     assert!(
-        (nll + mean_lp).abs() < 1e-10,
-        "nll {nll} vs −mean log π {}",
-        -mean_lp
+        want.abs() > 1e-3 && (value - want).abs() < tol,
+        "bc {kind:?}: loss {value} vs independent {want}"
     );
 }
 

@@ -26,6 +26,8 @@ pub const COLUMNS: [&str; 14] = [
 
 /// `losses.csv`: the mean of every loss term over the updates since the previous row
 /// (one row per evaluation, like metrics.csv); a term the algorithm does not compute is empty.
+/// Spelled out (a stable file format) rather than built from `UpdateStats::named()` and
+/// `SD_TERM_NAMES`; a unit test pins the two lists to each other.
 pub const LOSS_COLUMNS: [&str; 17] = [
     "env_step",
     "update",
