@@ -395,3 +395,67 @@ fn normalization_from_kept_examples_or_dense_trajectories() {
     assert_eq!(kept.a, dense.a);
     assert_eq!(kept.s.len(), dense.s.len());
 }
+
+#[test]
+fn action_error_splits_kept_dropped_and_other_steps() {
+    let dir = scratch("action_error");
+    let cfg = point_config(&dir, "bc");
+    let run = dir.join("run");
+    train(&cfg, &opts(&run), &registry_with_point()).unwrap();
+    let policy = run.join("policy.json");
+    let r = trainer::action_error(&run, &policy, &registry_with_point()).unwrap();
+
+    // The partition, rebuilt from the demos crate alone: 8 of the 13 trajectories, every
+    // third step from a random offset per trajectory, all seeded with the run's seed 3.
+    let spec = demos::EnvSpec::new("Point", 2, 2, sparsedice_tests::PointEnv::LIMIT);
+    let all = demos::read_npz(&dir.join("point.npz"), &spec).unwrap();
+    let idx = demos::choose_indices(all.len(), 8, 3).unwrap();
+    let chosen: Vec<_> = idx.iter().map(|&i| all[i].clone()).collect();
+    let sampler = demos::Sampler::Periodic {
+        t: 3,
+        offset: demos::Offset::Random,
+    };
+    let set = demos::subsample(&chosen, &sampler, 3).unwrap();
+    let chosen_steps: usize = chosen.iter().map(|t| t.len()).sum();
+    let all_steps: usize = all.iter().map(|t| t.len()).sum();
+    let counts: Vec<(&str, usize)> = r.parts.iter().map(|p| (p.part, p.states)).collect();
+    assert_eq!(
+        counts,
+        [
+            ("kept", set.len()),
+            ("dropped", chosen_steps - set.len()),
+            ("other", all_steps - chosen_steps)
+        ]
+    );
+
+    // The kept part's error, computed directly from the exported actor on the kept examples.
+    let pf = trainer::PolicyFile::load(&policy).unwrap();
+    let norm = pf.normalizer();
+    let (mut obs, mut act) = (vec![0.0f32; 3], vec![0.0f32; 2]);
+    let mut sum = 0.0;
+    for (s, a) in set.states().chunks(2).zip(set.actions().chunks(2)) {
+        let raw: Vec<f64> = s.iter().map(|&x| f64::from(x)).collect();
+        norm.observe(&raw, &mut obs).unwrap();
+        pf.actor.mode(&obs, &mut act);
+        sum += act
+            .iter()
+            .zip(a)
+            .map(|(&u, &t)| (f64::from(u) - f64::from(t)).powi(2))
+            .sum::<f64>();
+    }
+    let kept = r.part("kept").unwrap();
+    assert!((kept.mse - sum / set.len() as f64).abs() < 1e-12, "{r:?}");
+    // Cloning a third of the steps fits them better than the steps it never saw.
+    let (dropped, other) = (r.part("dropped").unwrap(), r.part("other").unwrap());
+    assert!(kept.mse < dropped.mse && kept.mse < other.mse, "{r:?}");
+
+    // A policy for another env is refused with both shapes named.
+    let mut wrong = pf.clone();
+    wrong.obs_dim = 11;
+    wrong.normalizer_shift = vec![0.0; 11];
+    wrong.normalizer_scale = vec![1.0; 11];
+    let wrong_path = dir.join("wrong.json");
+    wrong.save(&wrong_path).unwrap();
+    let e = trainer::action_error(&run, &wrong_path, &registry_with_point()).unwrap_err();
+    assert!(e.to_string().contains("11-dim obs"), "{e}");
+}

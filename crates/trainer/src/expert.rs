@@ -131,10 +131,24 @@ fn plan(cfg: &SamplerConfig) -> Plan {
     })
 }
 
-/// Load, choose, thin and normalize the demonstrations for `env`'s dimensions. When the
-/// file's directory has a sha256 manifest (written by `cargo xtask fetch-demos`), the file is
-/// verified against it first.
-pub fn load(cfg: &Config, env: &dyn envs::Env) -> Result<ExpertData> {
+/// The demonstration file, the trajectories a run uses and the examples it keeps.
+pub struct Selected {
+    pub path: PathBuf,
+    pub sha256: String,
+    /// Every trajectory in the file, in file order.
+    pub all: Vec<demos::Trajectory>,
+    /// Indices into `all` of the chosen trajectories (ascending).
+    pub chosen_idx: Vec<usize>,
+    /// The chosen trajectories (`all[chosen_idx[i]]`).
+    pub chosen: Vec<demos::Trajectory>,
+    /// The kept examples; their `origin` indexes `chosen`.
+    pub set: demos::ExpertSet,
+}
+
+/// Read the demonstration file (verified against its sha256 manifest when the directory has
+/// one), choose `num_trajectories` of them and thin them with the configured sampler: exactly
+/// the examples a run with `cfg` trains on.
+pub fn select(cfg: &Config, env: &dyn envs::Env) -> Result<Selected> {
     let path = cfg.demos_path();
     if !path.is_file() {
         return Err(TrainError::DemoFile {
@@ -147,7 +161,7 @@ pub fn load(cfg: &Config, env: &dyn envs::Env) -> Result<ExpertData> {
     let name = crate::config::env_base_name(&cfg.env);
     let spec = EnvSpec::new(name, env.obs_dim(), env.act_dim(), env.max_episode_steps());
     let dir = path.parent().unwrap_or(Path::new("."));
-    let (trajs, sha256) = if dir.join(demos::manifest::FILE_NAME).is_file() {
+    let (all, sha256) = if dir.join(demos::manifest::FILE_NAME).is_file() {
         demos::manifest::load_verified(&path, &spec)?
     } else {
         (
@@ -155,31 +169,50 @@ pub fn load(cfg: &Config, env: &dyn envs::Env) -> Result<ExpertData> {
             demos::manifest::sha256_file(&path)?,
         )
     };
-    if cfg.num_trajectories > trajs.len() {
+    if cfg.num_trajectories > all.len() {
         return Err(TrainError::Invalid {
             key: "num_trajectories",
             message: format!(
                 "{} requested but {} holds only {}",
                 cfg.num_trajectories,
                 path.display(),
-                trajs.len()
+                all.len()
             ),
         });
     }
-    let (chosen, set) = match plan(&cfg.sampler) {
-        Plan::Diversity(budget) => {
-            let (idx, set) = demos::diversity(&trajs, cfg.num_trajectories, budget, cfg.seed)?;
-            (
-                idx.iter().map(|&i| trajs[i].clone()).collect::<Vec<_>>(),
-                set,
-            )
-        }
+    let (chosen_idx, set) = match plan(&cfg.sampler) {
+        Plan::Diversity(budget) => demos::diversity(&all, cfg.num_trajectories, budget, cfg.seed)?,
         Plan::Subsample(sampler) => {
-            let chosen = demos::choose_trajectories(&trajs, cfg.num_trajectories, cfg.seed)?;
+            let idx = demos::choose_indices(all.len(), cfg.num_trajectories, cfg.seed)?;
+            let chosen: Vec<_> = idx.iter().map(|&i| all[i].clone()).collect();
             let set = demos::subsample(&chosen, &sampler, cfg.seed)?;
-            (chosen, set)
+            (idx, set)
         }
     };
+    let chosen = chosen_idx.iter().map(|&i| all[i].clone()).collect();
+    Ok(Selected {
+        path,
+        sha256,
+        all,
+        chosen_idx,
+        chosen,
+        set,
+    })
+}
+
+/// Load, choose, thin and normalize the demonstrations for `env`'s dimensions. When the
+/// file's directory has a sha256 manifest (written by `cargo xtask fetch-demos`), the file is
+/// verified against it first.
+pub fn load(cfg: &Config, env: &dyn envs::Env) -> Result<ExpertData> {
+    let Selected {
+        path,
+        sha256,
+        all,
+        chosen,
+        set,
+        ..
+    } = select(cfg, env)?;
+    let trajs = all;
     let normalizer = match cfg.normalize_with {
         NormStats::Kept => set.normalizer()?,
         NormStats::Dense => Normalizer::from_trajectories(&chosen)?,

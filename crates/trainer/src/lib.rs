@@ -1,7 +1,7 @@
 //! sparsedice trainer: everything that touches the outside world — config, demonstrations,
 //! samplers, the policy replay buffer, the training loop, evaluation, run directory,
 //! metrics, checkpoints, signals, progress bar. The `trainer` binary is a thin CLI over
-//! [`train`] and [`eval_policy`]; other programs and tests drive runs the same way.
+//! [`train`], [`eval_policy`] and [`action_error`]; other programs and tests drive runs the same way.
 //!
 //! ```no_run
 //! use trainer::{Config, EnvRegistry, TrainOptions, train};
@@ -10,6 +10,7 @@
 //! # Ok::<(), trainer::TrainError>(())
 //! ```
 
+pub mod action_error;
 pub mod atomic;
 pub mod checkpoint;
 pub mod config;
@@ -24,6 +25,7 @@ pub mod rundir;
 pub mod signals;
 pub mod train;
 
+pub use action_error::{ActionError, PartError, action_error};
 pub use checkpoint::{Checkpoint, LoopState};
 pub use config::{Config, EnvConfig, NormStats, OffsetConfig, SamplerConfig};
 pub use error::{Result, TrainError, exit_code};

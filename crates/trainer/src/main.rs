@@ -1,4 +1,5 @@
-//! `trainer CONFIG` / `trainer train CONFIG` / `trainer eval POLICY`.
+//! `trainer CONFIG` / `trainer train CONFIG` / `trainer eval POLICY` /
+//! `trainer action-error RUN_DIR`.
 
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
@@ -26,6 +27,21 @@ enum Cmd {
     Train(TrainArgs),
     /// Roll out an exported policy (policy.json) with deterministic actions.
     Eval(EvalArgs),
+    /// A run's policy against the expert's actions: on the kept examples, the dropped steps of
+    /// the same trajectories, and the file's other trajectories.
+    ActionError(ActionErrorArgs),
+}
+
+#[derive(Args)]
+struct ActionErrorArgs {
+    /// A run directory (its config.yaml names the demos, trajectories and sampler).
+    run_dir: PathBuf,
+    /// Policy file (default: RUN_DIR/policy.json).
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -193,11 +209,37 @@ fn run_eval(a: EvalArgs) -> Result<i32, TrainError> {
     Ok(exit_code::OK)
 }
 
+fn run_action_error(a: ActionErrorArgs) -> Result<i32, TrainError> {
+    let policy = a.policy.unwrap_or_else(|| a.run_dir.join("policy.json"));
+    let r = trainer::action_error(&a.run_dir, &policy, &EnvRegistry::builtin())?;
+    if a.json {
+        let v = serde_json::to_value(&r).map_err(|e| TrainError::Policy {
+            path: policy.clone(),
+            message: e.to_string(),
+        })?;
+        println!("{v}");
+    } else {
+        let ret = r
+            .eval_return_mean
+            .map_or("–".to_string(), |x| format!("{x:.1}"));
+        println!(
+            "{} (env step {}, eval return {ret}): squared action error per state",
+            policy.display(),
+            r.env_step
+        );
+        for p in &r.parts {
+            println!("  {:<8} {:>7} states  {:.4}", p.part, p.states, p.mse);
+        }
+    }
+    Ok(exit_code::OK)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.cmd {
         Some(Cmd::Train(a)) => run_train(a),
         Some(Cmd::Eval(a)) => run_eval(a),
+        Some(Cmd::ActionError(a)) => run_action_error(a),
         None => run_train(cli.train),
     };
     let code = match result {

@@ -1,0 +1,119 @@
+//! How closely a saved policy's mode actions match the expert's on the demonstrations, in three
+//! parts: the examples the run trained on, the dropped steps of the same trajectories, and the
+//! file's other trajectories. The gap between the first and the other two is the overfitting
+//! that sparse demonstrations invite (paper §3); returns alone do not show where it comes from.
+//!
+//! Error of one state: `‖tanh μ(s) − a*‖²`, summed over action dimensions, in the learner's
+//! [−1, 1] action space; each part reports the mean over its states.
+
+use crate::config::Config;
+use crate::error::{Result, TrainError};
+use crate::expert::{encode_obs, select};
+use crate::policy::{PolicyFile, action_affine};
+use crate::registry::EnvRegistry;
+use serde::Serialize;
+use std::collections::HashSet;
+use std::path::Path;
+
+/// One part of the demonstrations.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PartError {
+    /// `kept`, `dropped` (same trajectories) or `other` (trajectories the run did not use).
+    pub part: &'static str,
+    pub states: usize,
+    /// Mean squared action error (summed over dimensions); NaN when the part is empty.
+    pub mse: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ActionError {
+    pub env_step: u64,
+    pub eval_return_mean: Option<f64>,
+    pub parts: Vec<PartError>,
+}
+
+impl ActionError {
+    pub fn part(&self, name: &str) -> Option<&PartError> {
+        self.parts.iter().find(|p| p.part == name)
+    }
+}
+
+/// The action error of `policy` on the demonstrations of the run in `run_dir` (its
+/// `config.yaml` says which file, trajectories and sampler; paths in it are relative to the
+/// working directory, as when the run was started).
+pub fn action_error(run_dir: &Path, policy: &Path, registry: &EnvRegistry) -> Result<ActionError> {
+    let cfg = Config::load(&run_dir.join("config.yaml"))?;
+    let env = registry.make(&cfg.env, &cfg.env_options)?;
+    let pf = PolicyFile::load(policy)?;
+    if pf.obs_dim != env.obs_dim() || pf.act_dim != env.act_dim() {
+        return Err(TrainError::Policy {
+            path: policy.to_path_buf(),
+            message: format!(
+                "{}-dim obs and {}-dim actions, but the run's env `{}` has {} and {}",
+                pf.obs_dim,
+                pf.act_dim,
+                cfg.env,
+                env.obs_dim(),
+                env.act_dim()
+            ),
+        });
+    }
+    let sel = select(&cfg, env.as_ref())?;
+    let kept: HashSet<(usize, usize)> = sel.set.origin().iter().copied().collect();
+    let chosen_pos: Vec<Option<usize>> = (0..sel.all.len())
+        .map(|i| sel.chosen_idx.iter().position(|&c| c == i))
+        .collect();
+    let (center, half) = action_affine(env.as_ref());
+    let norm = pf.normalizer();
+    let (od, ad) = (pf.obs_dim, pf.act_dim);
+    let mut obs = vec![0.0f32; od + 1];
+    let mut act = vec![0.0f32; ad];
+    let mut raw = vec![0.0f64; od];
+    // [kept, dropped, other]: (sum of errors, states)
+    let mut acc = [(0.0f64, 0usize); 3];
+    for (i, traj) in sel.all.iter().enumerate() {
+        for t in 0..traj.len() {
+            for (r, &x) in raw.iter_mut().zip(traj.state(t)) {
+                *r = f64::from(x);
+            }
+            encode_obs(&raw, &norm, &mut obs)?;
+            pf.actor.mode(&obs, &mut act);
+            let err: f64 = act
+                .iter()
+                .zip(traj.action(t))
+                .zip(center.iter().zip(&half))
+                .map(|((&u, &a), (&c, &h))| {
+                    let target = (f64::from(a) - c) / h;
+                    (f64::from(u) - target).powi(2)
+                })
+                .sum();
+            if !err.is_finite() {
+                return Err(TrainError::Policy {
+                    path: policy.to_path_buf(),
+                    message: format!("non-finite action at step {t} of trajectory {i}"),
+                });
+            }
+            let k = match chosen_pos[i] {
+                Some(c) if kept.contains(&(c, t)) => 0,
+                Some(_) => 1,
+                None => 2,
+            };
+            acc[k].0 += err;
+            acc[k].1 += 1;
+        }
+    }
+    let parts = ["kept", "dropped", "other"]
+        .into_iter()
+        .zip(acc)
+        .map(|(part, (sum, n))| PartError {
+            part,
+            states: n,
+            mse: if n == 0 { f64::NAN } else { sum / n as f64 },
+        })
+        .collect();
+    Ok(ActionError {
+        env_step: pf.env_step,
+        eval_return_mean: pf.eval_return_mean,
+        parts,
+    })
+}
