@@ -1,7 +1,8 @@
 //! sparsedice trainer: everything that touches the outside world — config, demonstrations,
 //! samplers, the policy replay buffer, the training loop, evaluation, run directory,
 //! metrics, checkpoints, signals, progress bar. The `trainer` binary is a thin CLI over
-//! [`train`], [`eval_policy`] and [`action_error`]; other programs and tests drive runs the same way.
+//! [`train()`], [`eval_policy`] and [`action_error()`]; other programs and tests drive runs
+//! the same way.
 //!
 //! ```no_run
 //! use trainer::{Config, EnvRegistry, TrainOptions, train};
