@@ -24,6 +24,7 @@ pub mod registry;
 pub mod replay;
 pub mod rundir;
 pub mod signals;
+pub mod summary;
 pub mod train;
 
 pub use action_error::{ActionError, PartError, action_error};

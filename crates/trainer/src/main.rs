@@ -1,5 +1,5 @@
 //! `trainer CONFIG` / `trainer train CONFIG` / `trainer eval POLICY` /
-//! `trainer action-error RUN_DIR`.
+//! `trainer action-error RUN_DIR` / `trainer summary RUN_DIR...`.
 
 use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
@@ -30,6 +30,22 @@ enum Cmd {
     /// A run's policy against the expert's actions: on the kept examples, the dropped steps of
     /// the same trajectories, and the file's other trajectories.
     ActionError(ActionErrorArgs),
+    /// One Markdown table row per run directory: final, last-N mean and best evaluation,
+    /// wall time, updates/s.
+    Summary(SummaryArgs),
+}
+
+#[derive(Args)]
+struct SummaryArgs {
+    /// Run directories (each with a metrics.csv).
+    #[arg(required = true)]
+    run_dirs: Vec<PathBuf>,
+    /// How many of the last evaluations to average.
+    #[arg(long, default_value_t = 4)]
+    last: usize,
+    /// One JSON object per line instead of a table.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -234,12 +250,32 @@ fn run_action_error(a: ActionErrorArgs) -> Result<i32, TrainError> {
     Ok(exit_code::OK)
 }
 
+fn run_summary(a: SummaryArgs) -> Result<i32, TrainError> {
+    let mut runs = Vec::with_capacity(a.run_dirs.len());
+    for d in &a.run_dirs {
+        runs.push(trainer::summary::summarize(d, a.last)?);
+    }
+    if a.json {
+        for r in &runs {
+            let v = serde_json::to_value(r).map_err(|e| TrainError::RunDir {
+                path: PathBuf::from(&r.run),
+                message: e.to_string(),
+            })?;
+            println!("{v}");
+        }
+    } else {
+        print!("{}", trainer::summary::markdown(&runs));
+    }
+    Ok(exit_code::OK)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.cmd {
         Some(Cmd::Train(a)) => run_train(a),
         Some(Cmd::Eval(a)) => run_eval(a),
         Some(Cmd::ActionError(a)) => run_action_error(a),
+        Some(Cmd::Summary(a)) => run_summary(a),
         None => run_train(cli.train),
     };
     let code = match result {
