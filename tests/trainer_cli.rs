@@ -276,3 +276,67 @@ fn exit_codes_and_messages() {
     let o = Command::new(trainer_bin()).output().unwrap();
     assert_eq!(code(&o), trainer::exit_code::USAGE);
 }
+
+#[test]
+fn sweep_runs_the_grid_skips_finished_runs_and_summarizes() {
+    let dir = scratch("sweep");
+    let cfg = smoke_config(&dir, "Hopper", "bc", 200);
+    let cfg_s = cfg.to_str().unwrap().to_string();
+    let demos = demos_dir_arg();
+    let sweep = |grid: &str| {
+        Command::new(trainer_bin())
+            .args([
+                "sweep", &cfg_s, "--grid", grid, "--seeds", "1,2", "--jobs", "2",
+            ])
+            .args(["--demos-dir", &demos])
+            .output()
+            .unwrap()
+    };
+    let o = sweep("sampler.t=10,20");
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert_eq!(table.lines().count(), 2 + 4, "{table}");
+    for t in [10, 20] {
+        for s in [1, 2] {
+            let name = format!("Hopper-bc-sampler.t={t}-s{s}");
+            let run = dir.join("runs").join(&name);
+            assert_run_dir_complete(&run, &name);
+            assert!(
+                table.contains(&format!("| {name} | complete | 200 | 400 |")),
+                "{table}"
+            );
+            assert!(dir.join(format!("runs/{name}.log")).is_file());
+        }
+    }
+    // A sweep run is the same run as the single command it stands for.
+    let single = dir.join("single");
+    let o = trainer(&[
+        "train",
+        &cfg_s,
+        "--set",
+        "sampler.t=20",
+        "--seed",
+        "2",
+        "--run-dir",
+        single.to_str().unwrap(),
+        "--demos-dir",
+        &demos,
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    assert_eq!(
+        sparsedice_tests::deterministic_rows(&single.join("metrics.csv")),
+        sparsedice_tests::deterministic_rows(
+            &dir.join("runs/Hopper-bc-sampler.t=20-s2/metrics.csv")
+        )
+    );
+    // Rerunning skips the finished runs and prints the same table.
+    let again = sweep("sampler.t=10,20");
+    assert_eq!(code(&again), 0, "{}", stderr(&again));
+    let log = std::fs::read_to_string(dir.join("runs/Hopper-bc-sampler.t=10-s1.log")).unwrap();
+    assert!(log.contains("already complete"), "{log}");
+    // A bad value fails before anything starts, naming the key.
+    let bad = sweep("sampler.t=30,x");
+    assert_eq!(code(&bad), 1);
+    assert!(stderr(&bad).contains("sampler.t=x"), "{}", stderr(&bad));
+    assert!(!dir.join("runs/Hopper-bc-sampler.t=30-s1").exists());
+}

@@ -25,6 +25,7 @@ pub mod replay;
 pub mod rundir;
 pub mod signals;
 pub mod summary;
+pub mod sweep;
 pub mod train;
 
 pub use action_error::{ActionError, PartError, action_error};

@@ -1,8 +1,8 @@
 //! `trainer CONFIG` / `trainer train CONFIG` / `trainer eval POLICY` /
-//! `trainer action-error RUN_DIR` / `trainer summary RUN_DIR...`.
+//! `trainer action-error RUN_DIR` / `trainer summary RUN_DIR...` / `trainer sweep CONFIG`.
 
 use clap::{Args, Parser, Subcommand};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use trainer::{Config, EnvConfig, EnvRegistry, Outcome, TrainError, TrainOptions, exit_code};
 
@@ -33,6 +33,38 @@ enum Cmd {
     /// One Markdown table row per run directory: final, last-N mean and best evaluation,
     /// wall time, updates/s.
     Summary(SummaryArgs),
+    /// Run CONFIG over a grid of overrides and seeds, N runs at a time, then print the summary.
+    Sweep(SweepArgs),
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    /// YAML config file shared by every run.
+    config: PathBuf,
+    /// One swept key and its values: `--grid sampler.t=20,100` (repeat for a product).
+    #[arg(long = "grid", value_name = "KEY=V1,V2,...")]
+    grid: Vec<String>,
+    /// Fixed overrides for every run (as `train --set`).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Seeds, comma-separated (default: the config's seed).
+    #[arg(long, value_delimiter = ',')]
+    seeds: Vec<u64>,
+    /// Runs at a time.
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// Override `demos_dir` for every run.
+    #[arg(long)]
+    demos_dir: Option<PathBuf>,
+    /// Override `out_dir` (parent of the runs' directories).
+    #[arg(long)]
+    out_dir: Option<PathBuf>,
+    /// Evaluations averaged in the summary's "last N" column.
+    #[arg(long, default_value_t = 4)]
+    last: usize,
+    /// List the runs (directory and command) without starting them.
+    #[arg(long)]
+    dry_run: bool,
 }
 
 #[derive(Args)]
@@ -134,19 +166,8 @@ fn run_train(a: TrainArgs) -> Result<i32, TrainError> {
     // Overrides name the default run directory, so a sweep's runs do not collide:
     // runs/hopper-sparsedice-sampler.t=100-s0.
     let run_dir = a.run_dir.or_else(|| {
-        (!a.set.is_empty() && cfg.run_dir.is_none()).then(|| {
-            let stem = path
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            let tag: String = a
-                .set
-                .join(",")
-                .chars()
-                .map(|c| if c == '/' || c == ' ' { '_' } else { c })
-                .collect();
-            cfg.out_dir.join(format!("{stem}-{tag}-s{}", cfg.seed))
-        })
+        (!a.set.is_empty() && cfg.run_dir.is_none())
+            .then(|| trainer::sweep::run_dir_name(&path, &cfg, &a.set))
     });
     let opts = TrainOptions {
         config_path: Some(path),
@@ -269,6 +290,56 @@ fn run_summary(a: SummaryArgs) -> Result<i32, TrainError> {
     Ok(exit_code::OK)
 }
 
+fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
+    let mut grid = Vec::with_capacity(a.grid.len());
+    for g in &a.grid {
+        grid.push(trainer::sweep::parse_grid(g)?);
+    }
+    let spec = trainer::sweep::SweepSpec {
+        config: a.config,
+        sets: a.set,
+        grid,
+        seeds: a.seeds,
+        demos_dir: a.demos_dir,
+        out_dir: a.out_dir,
+    };
+    let jobs = trainer::sweep::jobs(&spec)?;
+    if a.dry_run {
+        for j in &jobs {
+            println!("{}\ttrainer {}", j.run_dir.display(), j.args.join(" "));
+        }
+        return Ok(exit_code::OK);
+    }
+    let program = std::env::current_exe().map_err(|e| TrainError::io(Path::new("trainer"), e))?;
+    trainer::signals::install();
+    eprintln!("sweep: {} runs, {} at a time", jobs.len(), a.jobs);
+    let codes = trainer::sweep::run(&program, &jobs, a.jobs);
+    let mut runs = Vec::new();
+    let mut failed = 0;
+    for (j, code) in jobs.iter().zip(&codes) {
+        if *code != Some(exit_code::OK) {
+            failed += 1;
+            let what = code.map_or("not started".to_string(), |c| format!("exit code {c}"));
+            eprintln!(
+                "sweep: {} {what}; log: {}",
+                j.run_dir.display(),
+                j.log().display()
+            );
+        }
+        if let Ok(s) = trainer::summary::summarize(&j.run_dir, a.last) {
+            runs.push(s);
+        }
+    }
+    print!("{}", trainer::summary::markdown(&runs));
+    Ok(if trainer::signals::pending().is_some() {
+        exit_code::INTERRUPTED
+    } else if failed > 0 {
+        exit_code::ERROR
+    } else {
+        exit_code::OK
+    })
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.cmd {
@@ -276,6 +347,7 @@ fn main() -> ExitCode {
         Some(Cmd::Eval(a)) => run_eval(a),
         Some(Cmd::ActionError(a)) => run_action_error(a),
         Some(Cmd::Summary(a)) => run_summary(a),
+        Some(Cmd::Sweep(a)) => run_sweep(a),
         None => run_train(cli.train),
     };
     let code = match result {
