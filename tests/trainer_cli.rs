@@ -334,6 +334,20 @@ fn sweep_runs_the_grid_skips_finished_runs_and_summarizes() {
     assert_eq!(code(&again), 0, "{}", stderr(&again));
     let log = std::fs::read_to_string(dir.join("runs/Hopper-bc-sampler.t=10-s1.log")).unwrap();
     assert!(log.contains("already complete"), "{log}");
+    // `trainer summary runs/*`: the logs beside the run directories are skipped, not fatal.
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir.join("runs"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    entries.sort();
+    let o = Command::new(trainer_bin())
+        .arg("summary")
+        .args(&entries)
+        .output()
+        .unwrap();
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    assert_eq!(String::from_utf8_lossy(&o.stdout), table);
+    assert_eq!(stderr(&o).matches("not a directory").count(), 4);
     // A bad value fails before anything starts, naming the key.
     let bad = sweep("sampler.t=30,x");
     assert_eq!(code(&bad), 1);

@@ -272,9 +272,24 @@ fn run_action_error(a: ActionErrorArgs) -> Result<i32, TrainError> {
 }
 
 fn run_summary(a: SummaryArgs) -> Result<i32, TrainError> {
+    // `trainer summary runs/*` also matches the sweep's logs: skip what is not a run, say so.
     let mut runs = Vec::with_capacity(a.run_dirs.len());
+    let mut last_error = None;
     for d in &a.run_dirs {
-        runs.push(trainer::summary::summarize(d, a.last)?);
+        if !d.is_dir() {
+            eprintln!("skipped {}: not a directory", d.display());
+            continue;
+        }
+        match trainer::summary::summarize(d, a.last) {
+            Ok(s) => runs.push(s),
+            Err(e) => {
+                eprintln!("skipped {}: {e}", d.display());
+                last_error = Some(e);
+            }
+        }
+    }
+    if let (true, Some(e)) = (runs.is_empty(), last_error) {
+        return Err(e);
     }
     if a.json {
         for r in &runs {
@@ -340,8 +355,22 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
     })
 }
 
+/// Read-only commands whose output is piped (`trainer summary runs/* | head`) end quietly when
+/// the reader goes away; training keeps ignoring SIGPIPE (a closed log pipe must not kill a run
+/// before its checkpoint).
+fn default_sigpipe() {
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if matches!(
+        cli.cmd,
+        Some(Cmd::Eval(_) | Cmd::ActionError(_) | Cmd::Summary(_))
+    ) {
+        default_sigpipe();
+    }
     let result = match cli.cmd {
         Some(Cmd::Train(a)) => run_train(a),
         Some(Cmd::Eval(a)) => run_eval(a),

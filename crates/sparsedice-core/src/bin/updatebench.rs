@@ -52,6 +52,9 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    // `updatebench | head -1` should end quietly, not panic in println!.
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     let a = Args::parse();
     let (obs, act) = match a.dims {
         Dims::Hopper => (12, 3),
