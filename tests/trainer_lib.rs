@@ -459,3 +459,40 @@ fn action_error_splits_kept_dropped_and_other_steps() {
     let e = trainer::action_error(&run, &wrong_path, &registry_with_point()).unwrap_err();
     assert!(e.to_string().contains("11-dim obs"), "{e}");
 }
+
+#[test]
+fn policy_snapshots_every_policy_interval() {
+    let dir = scratch("snapshots");
+    let mut cfg = point_config(&dir, "valuedice");
+    cfg.policy_interval = 200;
+    let run = dir.join("run");
+    train(&cfg, &opts(&run), &registry_with_point()).unwrap();
+    let mut names: Vec<String> = std::fs::read_dir(run.join("policies"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["policy-00000000.json", "policy-00000200.json"]);
+    let (_, rows) = trainer::metrics::read(&run.join("metrics.csv")).unwrap();
+    let snap = trainer::PolicyFile::load(&run.join("policies/policy-00000200.json")).unwrap();
+    assert_eq!((snap.env_step, snap.update), (200, 302));
+    assert_eq!(snap.eval_return_mean.unwrap().to_string(), rows[2][4]);
+    // The snapshot is the policy that was evaluated: rolling it out reproduces the row.
+    let r = trainer::eval_policy(
+        &run.join("policies/policy-00000200.json"),
+        None,
+        3,
+        4,
+        &Default::default(),
+        &registry_with_point(),
+    )
+    .unwrap();
+    assert_eq!(r.summary().return_mean.to_string(), rows[2][4]);
+    // It must line up with the evaluations.
+    cfg.policy_interval = 150;
+    let e = cfg.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("policy_interval") && e.contains("eval_interval (100)"),
+        "{e}"
+    );
+}

@@ -176,6 +176,10 @@ pub struct Config {
     /// Write a checkpoint every this many env steps (0 = only at the end and on a signal).
     #[serde(deserialize_with = "count::u64")]
     pub checkpoint_interval: u64,
+    /// Also keep the policy of every evaluation whose env step is a multiple of this, as
+    /// `policies/policy-<env step>.json` (0 = off; a multiple of `eval_interval`).
+    #[serde(deserialize_with = "count::u64")]
+    pub policy_interval: u64,
     /// Run directory. Default: `<out_dir>/<config file stem>-s<seed>`.
     pub run_dir: Option<PathBuf>,
     /// Parent of the default run directory.
@@ -208,6 +212,7 @@ impl Default for Config {
             eval_interval: 1000,
             eval_episodes: 10,
             checkpoint_interval: 10_000,
+            policy_interval: 0,
             run_dir: None,
             out_dir: PathBuf::from("runs"),
             learner: HyperParams::default(),
@@ -319,6 +324,15 @@ impl Config {
         }
         if self.eval_interval == 0 {
             return bad("eval_interval", "must be at least 1".into());
+        }
+        if !self.policy_interval.is_multiple_of(self.eval_interval) {
+            return bad(
+                "policy_interval",
+                format!(
+                    "must be 0 or a multiple of eval_interval ({}), got {}",
+                    self.eval_interval, self.policy_interval
+                ),
+            );
         }
         if self.eval_episodes == 0 {
             return bad("eval_episodes", "must be at least 1".into());

@@ -7,6 +7,7 @@
 //!           checkpoint.bin   latest checkpoint (atomic replace)
 //!           policy.json      exported policy (actor + normalizer + env), latest
 //!           policy_best.json policy with the best evaluation return so far
+//!           policies/        policy-<env step, 8 digits>.json every `policy_interval` steps
 //!           status.json      running | interrupted | diverged | complete, with counters
 //! ```
 
@@ -18,12 +19,13 @@ use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
 /// Keys that may differ when resuming (they do not change what the run computes).
-pub const RESUME_FREE_KEYS: [&str; 5] = [
+pub const RESUME_FREE_KEYS: [&str; 6] = [
     "run_dir",
     "out_dir",
     "demos",
     "demos_dir",
     "checkpoint_interval",
+    "policy_interval",
 ];
 
 pub struct RunDir {

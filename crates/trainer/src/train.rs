@@ -238,6 +238,12 @@ impl Run {
             pf.save(&self.dir.file("policy_best.json"))?;
         }
         pf.save(&self.dir.file("policy.json"))?;
+        let every = self.cfg.policy_interval;
+        if every > 0 && row.env_step.is_multiple_of(every) {
+            let dir = self.dir.file("policies");
+            std::fs::create_dir_all(&dir).map_err(|e| TrainError::io(&dir, e))?;
+            pf.save(&dir.join(format!("policy-{:08}.json", row.env_step)))?;
+        }
         let msg = format!(
             "step {} | eval {:.1} ± {:.1} (len {:.0}) | best {:.1} | {:.0} upd/s",
             row.env_step,
