@@ -354,3 +354,49 @@ fn sweep_runs_the_grid_skips_finished_runs_and_summarizes() {
     assert!(stderr(&bad).contains("sampler.t=x"), "{}", stderr(&bad));
     assert!(!dir.join("runs/Hopper-bc-sampler.t=30-s1").exists());
 }
+
+#[test]
+fn sigint_stops_a_sweep_and_every_running_run_checkpoints() {
+    let dir = scratch("sweep-sigint");
+    let cfg = smoke_config(&dir, "Hopper", "sparsedice", 100_000);
+    let mut child = Command::new(trainer_bin())
+        .args([
+            "sweep",
+            cfg.to_str().unwrap(),
+            "--seeds",
+            "1,2,3",
+            "--jobs",
+            "2",
+        ])
+        .args(["--demos-dir", &demos_dir_arg()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let run = |s: u64| dir.join(format!("runs/Hopper-sparsedice-s{s}"));
+    let rows =
+        |s: u64| trainer::metrics::read(&run(s).join("metrics.csv")).map_or(0, |(_, r)| r.len());
+    // Both running runs have made progress; the third is still queued.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while rows(1) < 3 || rows(2) < 3 {
+        assert!(Instant::now() < deadline, "no progress within 60 s");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // SAFETY: sending a signal to our own child process.
+    unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(trainer::exit_code::INTERRUPTED));
+    for s in [1, 2] {
+        let st: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(run(s).join("status.json")).unwrap())
+                .unwrap();
+        assert_eq!(st["state"], "interrupted", "seed {s}");
+        let ck = trainer::Checkpoint::load(&run(s).join("checkpoint.bin")).unwrap();
+        assert!(
+            ck.state.env_step >= 200,
+            "seed {s} at {}",
+            ck.state.env_step
+        );
+    }
+    assert!(!run(3).exists(), "no new run starts after the signal");
+}
