@@ -180,16 +180,20 @@ pub fn select(cfg: &Config, env: &dyn envs::Env) -> Result<Selected> {
             ),
         });
     }
-    let (chosen_idx, set) = match plan(&cfg.sampler) {
-        Plan::Diversity(budget) => demos::diversity(&all, cfg.num_trajectories, budget, cfg.seed)?,
+    let k = cfg.num_trajectories;
+    let pick = |idx: &[usize]| idx.iter().map(|&i| all[i].clone()).collect::<Vec<_>>();
+    let (chosen, chosen_idx, set) = match plan(&cfg.sampler) {
+        Plan::Diversity(budget) => {
+            let (idx, set) = demos::diversity(&all, k, budget, cfg.seed)?;
+            (pick(&idx), idx, set)
+        }
         Plan::Subsample(sampler) => {
-            let idx = demos::choose_indices(all.len(), cfg.num_trajectories, cfg.seed)?;
-            let chosen: Vec<_> = idx.iter().map(|&i| all[i].clone()).collect();
+            let idx = demos::choose_indices(all.len(), k, cfg.seed)?;
+            let chosen = pick(&idx);
             let set = demos::subsample(&chosen, &sampler, cfg.seed)?;
-            (idx, set)
+            (chosen, idx, set)
         }
     };
-    let chosen = chosen_idx.iter().map(|&i| all[i].clone()).collect();
     Ok(Selected {
         path,
         sha256,
@@ -212,7 +216,6 @@ pub fn load(cfg: &Config, env: &dyn envs::Env) -> Result<ExpertData> {
         set,
         ..
     } = select(cfg, env)?;
-    let trajs = all;
     let normalizer = match cfg.normalize_with {
         NormStats::Kept => set.normalizer()?,
         NormStats::Dense => Normalizer::from_trajectories(&chosen)?,
@@ -221,7 +224,7 @@ pub fn load(cfg: &Config, env: &dyn envs::Env) -> Result<ExpertData> {
     Ok(ExpertData {
         path,
         sha256,
-        trajectories_in_file: trajs.len(),
+        trajectories_in_file: all.len(),
         examples: set.len(),
         obs_dim: arrays.obs_dim,
         act_dim: arrays.act_dim,
