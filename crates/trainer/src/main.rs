@@ -167,7 +167,7 @@ fn run_train(a: TrainArgs) -> Result<i32, TrainError> {
     // runs/hopper-sparsedice-sampler.t=100-s0.
     let run_dir = a.run_dir.or_else(|| {
         (!a.set.is_empty() && cfg.run_dir.is_none())
-            .then(|| trainer::sweep::run_dir_name(&path, &cfg, &a.set))
+            .then(|| trainer::rundir::name_for(&path, &cfg, &a.set))
     });
     let opts = TrainOptions {
         config_path: Some(path),

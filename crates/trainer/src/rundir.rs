@@ -98,6 +98,25 @@ impl RunDir {
     }
 }
 
+/// The run directory of `trainer CONFIG --set ... --seed S` without `--run-dir`: the config's
+/// own `run_dir`/default when there are no overrides, else `<out_dir>/<stem>-<overrides>-s<seed>`
+/// so that a sweep's runs do not collide.
+pub fn name_for(config: &Path, cfg: &Config, sets: &[String]) -> PathBuf {
+    if sets.is_empty() {
+        return cfg.run_dir_for(Some(config));
+    }
+    let stem = config
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tag: String = sets
+        .join(",")
+        .chars()
+        .map(|c| if c == '/' || c == ' ' { '_' } else { c })
+        .collect();
+    cfg.out_dir.join(format!("{stem}-{tag}-s{}", cfg.seed))
+}
+
 /// The first key (dotted path) whose value differs between a run's saved config and the
 /// current one, ignoring `RESUME_FREE_KEYS`.
 pub fn config_difference(saved_yaml: &str, current: &Config) -> Result<Option<String>> {

@@ -61,23 +61,6 @@ pub fn parse_grid(arg: &str) -> Result<(String, Vec<String>)> {
     Ok((key.trim().to_string(), values))
 }
 
-/// The run directory a `trainer CONFIG --set ... --seed S` command uses (see `main.rs`).
-pub fn run_dir_name(config: &Path, cfg: &Config, sets: &[String]) -> PathBuf {
-    if sets.is_empty() {
-        return cfg.run_dir_for(Some(config));
-    }
-    let stem = config
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tag: String = sets
-        .join(",")
-        .chars()
-        .map(|c| if c == '/' || c == ' ' { '_' } else { c })
-        .collect();
-    cfg.out_dir.join(format!("{stem}-{tag}-s{}", cfg.seed))
-}
-
 /// Every run of the sweep, resolved and validated (a bad key or value fails here, naming it).
 pub fn jobs(spec: &SweepSpec) -> Result<Vec<Job>> {
     let mut combos: Vec<Vec<String>> = vec![vec![]];
@@ -109,7 +92,7 @@ pub fn jobs(spec: &SweepSpec) -> Result<Vec<Job>> {
         for seed in seeds {
             cfg.seed = seed;
             cfg.validate()?;
-            let run_dir = run_dir_name(&spec.config, &cfg, &sets);
+            let run_dir = crate::rundir::name_for(&spec.config, &cfg, &sets);
             if !seen.insert(run_dir.clone()) {
                 return Err(TrainError::Invalid {
                     key: "--grid",
