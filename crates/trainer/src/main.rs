@@ -41,7 +41,8 @@ enum Cmd {
 struct SweepArgs {
     /// YAML config file shared by every run.
     config: PathBuf,
-    /// One swept key and its values: `--grid sampler.t=20,100` (repeat for a product).
+    /// One swept key and its values: `--grid sampler.t=20,100` (repeat for a product). Values
+    /// are split at commas, so sweep nested keys (`sampler.t`), not whole mappings.
     #[arg(long = "grid", value_name = "KEY=V1,V2,...")]
     grid: Vec<String>,
     /// Fixed overrides for every run (as `train --set`).

@@ -178,3 +178,90 @@ fn run_one(program: &Path, job: &Job) -> Option<i32> {
         std::thread::sleep(Duration::from_millis(100));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_parsing() {
+        assert_eq!(
+            parse_grid("sampler.t=20, 100").unwrap(),
+            (
+                "sampler.t".to_string(),
+                vec!["20".to_string(), "100".to_string()]
+            )
+        );
+        for bad in ["sampler.t", "=1,2", "sampler.t=1,,2", "sampler.t="] {
+            let e = parse_grid(bad).unwrap_err().to_string();
+            assert!(e.contains("KEY=V1,V2"), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn jobs_are_the_product_in_order_and_never_share_a_directory() {
+        let dir = std::env::temp_dir().join(format!("sd-sweep-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let config = dir.join("base.yaml");
+        std::fs::write(&config, "env: Hopper\nalgo: bc\nout_dir: out\n").unwrap();
+        let spec = SweepSpec {
+            config: config.clone(),
+            sets: vec!["max_env_steps=500".into()],
+            grid: vec![
+                ("sampler".into(), vec!["{kind: periodic, t: 5}".into()]),
+                ("learner.hidden".into(), vec!["8".into(), "16".into()]),
+            ],
+            seeds: vec![0, 1],
+            demos_dir: Some("demos".into()),
+            out_dir: None,
+        };
+        let all = jobs(&spec).unwrap();
+        let names: Vec<String> = all
+            .iter()
+            .map(|j| {
+                j.run_dir
+                    .file_name()
+                    .unwrap()
+                    .to_string_lossy()
+                    .into_owned()
+            })
+            .collect();
+        let tag = |h: u32| {
+            format!("max_env_steps=500,sampler={{kind: periodic, t: 5}},learner.hidden={h}")
+                .replace(' ', "_")
+        };
+        assert_eq!(
+            names,
+            [
+                format!("base-{}-s0", tag(8)),
+                format!("base-{}-s1", tag(8)),
+                format!("base-{}-s0", tag(16)),
+                format!("base-{}-s1", tag(16)),
+            ]
+        );
+        assert!(all.iter().all(|j| j.run_dir.starts_with("out")));
+        let j = &all[3];
+        assert_eq!(j.args[0], config.display().to_string());
+        assert!(
+            j.args
+                .windows(2)
+                .any(|w| w == ["--set", "learner.hidden=16"])
+        );
+        assert!(j.args.windows(2).any(|w| w == ["--seed", "1"]));
+        assert!(j.args.windows(2).any(|w| w == ["--demos-dir", "demos"]));
+        assert_eq!(
+            j.log().file_name().unwrap().to_string_lossy(),
+            format!("{}.log", names[3])
+        );
+        // A config that pins run_dir would put every seed in one directory: refused.
+        std::fs::write(&config, "env: Hopper\nalgo: bc\nrun_dir: one\n").unwrap();
+        let spec = SweepSpec {
+            config: config.clone(),
+            seeds: vec![0, 1],
+            ..SweepSpec::default()
+        };
+        let e = jobs(&spec).unwrap_err().to_string();
+        assert!(e.contains("two runs would share"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
