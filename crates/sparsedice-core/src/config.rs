@@ -116,6 +116,17 @@ pub enum BcLoss {
     Mse,
 }
 
+/// What the gradient penalty constrains when ν ends in a sigmoid (no effect without one).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GpOn {
+    /// `‖∂σ(f)/∂X‖ → 1`: the penalty on ν itself (the reference cases' convention).
+    Output,
+    /// `‖∂f/∂X‖ → 1` on the pre-sigmoid logit: a 1-Lipschitz logit cannot be asked for a
+    /// slope that σ′ ≤ 1/4 makes unreachable once ν saturates.
+    Logit,
+}
+
 /// Batch normalisation variants of ν (the paper's Fig. 2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -148,6 +159,8 @@ pub struct HyperParams {
     pub tau: f64,
     /// Sigmoid on ν's output; `None` = on for SparseDice, off otherwise.
     pub nu_sigmoid: Option<bool>,
+    /// With the sigmoid: penalise the slope of ν's output or of its logit.
+    pub gp_on: GpOn,
     pub weights: SparseDiceWeights,
     pub contrast_actions: ContrastActions,
     pub batch_norm: BatchNorm,
@@ -180,6 +193,7 @@ impl Default for HyperParams {
             log_std_max: 2.0,
             tau: 0.005,
             nu_sigmoid: None,
+            gp_on: GpOn::Output,
             weights: SparseDiceWeights::default(),
             contrast_actions: ContrastActions::Expert,
             batch_norm: BatchNorm::None,

@@ -31,7 +31,7 @@ pub mod sparsedice;
 pub mod valuedice;
 
 pub use actor::Actor;
-pub use config::{Algo, BatchNorm, BcLoss, ContrastActions, HyperParams, SparseDiceWeights};
+pub use config::{Algo, BatchNorm, BcLoss, ContrastActions, GpOn, HyperParams, SparseDiceWeights};
 pub use error::CoreError;
 pub use learner::{Batch, Learner, UpdateStats};
 pub use nn::Mlp;

@@ -98,6 +98,8 @@ pub struct Plan {
     pub act: usize,
     pub hidden: usize,
     pub sigmoid: bool,
+    /// With the sigmoid: the GP rows' slope is the logit's (`c = 1`), not σ(f)'s.
+    pub gp_logit: bool,
     pub gamma: f64,
     pub alpha: f64,
     pub gp_eps: f64,
@@ -186,6 +188,7 @@ impl Plan {
             act,
             hidden,
             sigmoid,
+            gp_logit: false,
             gamma,
             alpha,
             gp_eps: f32::EPSILON as f64,
@@ -216,6 +219,7 @@ impl Plan {
             hp.share_samples,
         );
         p.nu_out_bias = hp.batch_norm == crate::config::BatchNorm::Output;
+        p.gp_logit = p.sigmoid && hp.gp_on == crate::config::GpOn::Logit;
         p
     }
 
@@ -298,3 +302,27 @@ pub const SD_TERM_NAMES: [&str; 7] = [
     "bc",
     "self_imitation",
 ];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::GpOn;
+
+    #[test]
+    fn gp_on_logit_only_matters_with_the_sigmoid() {
+        let hp = HyperParams {
+            gp_on: GpOn::Logit,
+            ..HyperParams::default()
+        };
+        assert!(Plan::from_hp(Algo::SparseDice, 3, 2, &hp).gp_logit);
+        // ValueDICE has no sigmoid by default: its ν is its logit already.
+        assert!(!Plan::from_hp(Algo::ValueDice, 3, 2, &hp).gp_logit);
+        let off = HyperParams {
+            nu_sigmoid: Some(false),
+            ..hp.clone()
+        };
+        assert!(!Plan::from_hp(Algo::SparseDice, 3, 2, &off).gp_logit);
+        let default = HyperParams::default();
+        assert!(!Plan::from_hp(Algo::SparseDice, 3, 2, &default).gp_logit);
+    }
+}

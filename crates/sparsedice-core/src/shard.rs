@@ -270,6 +270,10 @@ impl<T: Real> Shard<T> {
                 self.c[i] = T::lit(1.0);
             }
         }
+        if plan.gp_logit {
+            let gp0 = nb.gp * b;
+            self.c[gp0..gp0 + 2 * b].fill(T::lit(1.0));
+        }
         self.prof.lap(2, &mut clock);
         // 4. unit backward: δ2, δ1, and q = ∂f/∂x where it is needed
         let w2 = nets.nu.w(2);
@@ -523,7 +527,8 @@ impl<T: Real> Shard<T> {
                     2 * bt,
                     &mut self.gq[i * d..(i + 1) * d],
                 );
-                self.uf[row] = if plan.sigmoid {
+                // σ(f)'s slope depends on f through σ′; the logit's does not.
+                self.uf[row] = if plan.sigmoid && !plan.gp_logit {
                     let sg = self.v[row];
                     dc * sg * (T::lit(1.0) - sg) * (T::lit(1.0) - T::lit(2.0) * sg)
                 } else {

@@ -255,6 +255,27 @@ fn sparsedice_terms_no_sigmoid_shared_samples() {
 }
 
 #[test]
+fn sparsedice_gp_on_logit() {
+    // The penalty on the pre-sigmoid logit: its slope no longer depends on σ′(f).
+    let mut p = plan(true, SD_W, false);
+    p.gp_logit = true;
+    let gp = |plan: &Plan| {
+        let v = values(&world(7), plan);
+        v.into_iter()
+            .find(|(k, _)| k == "grad_penalty")
+            .map(|(_, x)| x)
+    };
+    let (on_logit, on_output) = (gp(&p), gp(&plan(true, SD_W, false)));
+    assert!(
+        on_logit
+            .zip(on_output)
+            .is_some_and(|(a, b)| (a - b).abs() > 1e-3),
+        "the option changes nothing: {on_logit:?} vs {on_output:?}"
+    );
+    check_config("sparsedice-gp-logit", p, 7);
+}
+
+#[test]
 fn sparsedice_single_terms() {
     // Each term alone (its own plan: the blocks it needs and nothing else).
     for k in 0..7 {

@@ -21,7 +21,8 @@ pub struct PartError {
     /// `kept`, `dropped` (same trajectories) or `other` (trajectories the run did not use).
     pub part: &'static str,
     pub states: usize,
-    /// Mean squared action error (summed over dimensions); NaN when the part is empty.
+    /// Mean squared action error (summed over dimensions); NaN when the part is empty
+    /// (`null` in JSON, `–` in the text table).
     pub mse: f64,
 }
 

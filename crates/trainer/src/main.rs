@@ -266,7 +266,13 @@ fn run_action_error(a: ActionErrorArgs) -> Result<i32, TrainError> {
             r.env_step
         );
         for p in &r.parts {
-            println!("  {:<8} {:>7} states  {:.4}", p.part, p.states, p.mse);
+            // An empty part (no dropped steps under `dense`) has no mean.
+            let mse = if p.states == 0 {
+                "–".to_string()
+            } else {
+                format!("{:.4}", p.mse)
+            };
+            println!("  {:<8} {:>7} states  {mse}", p.part, p.states);
         }
     }
     Ok(exit_code::OK)

@@ -1,0 +1,84 @@
+//! Diagnostic: what a run's ν says about the expert's own steps.
+//!
+//! `cargo run --release -p trainer --example nu_gap -- RUN_DIR`
+//!
+//! For every step of the demonstration file, ν(s, a*) with the expert's action and
+//! ν(s, π(s)) with the policy's mode action, averaged over the run's kept examples, the
+//! dropped steps of its trajectories, and the other trajectories. A ν that is low on the kept
+//! steps and high on the dropped ones *with the expert's actions* has learned which states
+//! are examples, not which actions are the expert's: its action-gradient says little there.
+use std::collections::HashSet;
+use std::path::PathBuf;
+use trainer::expert::{encode_obs, select};
+use trainer::policy::action_affine;
+use trainer::{Checkpoint, Config, EnvRegistry, PolicyFile};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let dir: PathBuf = std::env::args()
+        .nth(1)
+        .ok_or("usage: nu_gap RUN_DIR")?
+        .into();
+    let cfg = Config::load(&dir.join("config.yaml"))?;
+    let env = EnvRegistry::builtin().make(&cfg.env, &cfg.env_options)?;
+    let ck = Checkpoint::load(&dir.join("checkpoint.bin"))?;
+    let pf = PolicyFile::load(&dir.join("policy.json"))?;
+    let learner = &ck.learner;
+    let sigmoid = learner.hp().sigmoid(learner.algo());
+    let nu = learner.nu();
+    let sel = select(&cfg, env.as_ref())?;
+    let kept: HashSet<(usize, usize)> = sel.set.origin().iter().copied().collect();
+    let chosen_pos: Vec<Option<usize>> = (0..sel.all.len())
+        .map(|i| sel.chosen_idx.iter().position(|&c| c == i))
+        .collect();
+    let (center, half) = action_affine(env.as_ref());
+    let norm = pf.normalizer();
+    let (od, ad) = (pf.obs_dim, pf.act_dim);
+    let mut obs = vec![0.0f32; od + 1];
+    let mut raw = vec![0.0f64; od];
+    let mut x = vec![0.0f32; od + 1 + ad];
+    let (mut scratch, mut out) = (Vec::new(), [0.0f32; 1]);
+    let mut value = |x: &[f32]| {
+        nu.forward_row(x, &mut scratch, &mut out);
+        let f = f64::from(out[0]);
+        if sigmoid { 1.0 / (1.0 + (-f).exp()) } else { f }
+    };
+    // [kept, dropped, other] × (Σ ν(s,a*), Σ ν(s,π), n)
+    let mut acc = [(0.0f64, 0.0f64, 0usize); 3];
+    for (i, traj) in sel.all.iter().enumerate() {
+        for t in 0..traj.len() {
+            for (r, &v) in raw.iter_mut().zip(traj.state(t)) {
+                *r = f64::from(v);
+            }
+            encode_obs(&raw, &norm, &mut obs)?;
+            x[..=od].copy_from_slice(&obs);
+            for (j, &a) in traj.action(t).iter().enumerate() {
+                x[od + 1 + j] = ((f64::from(a) - center[j]) / half[j]) as f32;
+            }
+            let v_exp = value(&x);
+            let (s, a) = x.split_at_mut(od + 1);
+            pf.actor.mode(s, a);
+            let v_pi = value(&x);
+            let k = match chosen_pos[i] {
+                Some(c) if kept.contains(&(c, t)) => 0,
+                Some(_) => 1,
+                None => 2,
+            };
+            acc[k].0 += v_exp;
+            acc[k].1 += v_pi;
+            acc[k].2 += 1;
+        }
+    }
+    println!(
+        "{} (update {}, sigmoid {sigmoid}): mean ν",
+        dir.display(),
+        learner.updates()
+    );
+    println!("  part      states   ν(s, a*)   ν(s, π(s))");
+    for (name, (se, sp, n)) in ["kept", "dropped", "other"].into_iter().zip(acc) {
+        if n > 0 {
+            let m = n as f64;
+            println!("  {name:<8} {n:>7}   {:>8.4}   {:>8.4}", se / m, sp / m);
+        }
+    }
+    Ok(())
+}
