@@ -7,8 +7,8 @@
 //! dropped steps of its trajectories, and the other trajectories. A ν that is low on the kept
 //! steps and high on the dropped ones *with the expert's actions* has learned which states
 //! are examples, not which actions are the expert's: its action-gradient says little there.
-use std::collections::HashSet;
 use std::path::PathBuf;
+use trainer::action_error::{PART_NAMES, Partition};
 use trainer::expert::{encode_obs, select};
 use trainer::policy::action_affine;
 use trainer::{Checkpoint, Config, EnvRegistry, PolicyFile};
@@ -26,10 +26,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let sigmoid = learner.hp().sigmoid(learner.algo());
     let nu = learner.nu();
     let sel = select(&cfg, env.as_ref())?;
-    let kept: HashSet<(usize, usize)> = sel.set.origin().iter().copied().collect();
-    let chosen_pos: Vec<Option<usize>> = (0..sel.all.len())
-        .map(|i| sel.chosen_idx.iter().position(|&c| c == i))
-        .collect();
+    let partition = Partition::new(&sel);
     let (center, half) = action_affine(env.as_ref());
     let norm = pf.normalizer();
     let (od, ad) = (pf.obs_dim, pf.act_dim);
@@ -58,11 +55,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let (s, a) = x.split_at_mut(od + 1);
             pf.actor.mode(s, a);
             let v_pi = value(&x);
-            let k = match chosen_pos[i] {
-                Some(c) if kept.contains(&(c, t)) => 0,
-                Some(_) => 1,
-                None => 2,
-            };
+            let k = partition.part(i, t);
             acc[k].0 += v_exp;
             acc[k].1 += v_pi;
             acc[k].2 += 1;
@@ -74,7 +67,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         learner.updates()
     );
     println!("  part      states   ν(s, a*)   ν(s, π(s))");
-    for (name, (se, sp, n)) in ["kept", "dropped", "other"].into_iter().zip(acc) {
+    for (name, (se, sp, n)) in PART_NAMES.into_iter().zip(acc) {
         if n > 0 {
             let m = n as f64;
             println!("  {name:<8} {n:>7}   {:>8.4}   {:>8.4}", se / m, sp / m);

@@ -8,7 +8,7 @@
 
 use crate::config::Config;
 use crate::error::{Result, TrainError};
-use crate::expert::{encode_obs, select};
+use crate::expert::{Selected, encode_obs, select};
 use crate::policy::{PolicyFile, action_affine};
 use crate::registry::EnvRegistry;
 use serde::Serialize;
@@ -39,6 +39,38 @@ impl ActionError {
     }
 }
 
+/// The names of [`Partition::part`]'s indices.
+pub const PART_NAMES: [&str; 3] = ["kept", "dropped", "other"];
+
+/// Which part of a run's demonstration file each step is: 0 kept (an example the learner was
+/// given), 1 dropped (a step of a chosen trajectory the sampler left out), 2 other (a
+/// trajectory the run did not choose).
+pub struct Partition {
+    kept: HashSet<(usize, usize)>,
+    /// File trajectory → its position among the chosen ones.
+    chosen_pos: Vec<Option<usize>>,
+}
+
+impl Partition {
+    pub fn new(sel: &Selected) -> Self {
+        Partition {
+            kept: sel.set.origin().iter().copied().collect(),
+            chosen_pos: (0..sel.all.len())
+                .map(|i| sel.chosen_idx.iter().position(|&c| c == i))
+                .collect(),
+        }
+    }
+
+    /// The part of step `t` of the file's trajectory `traj`.
+    pub fn part(&self, traj: usize, t: usize) -> usize {
+        match self.chosen_pos.get(traj).copied().flatten() {
+            Some(c) if self.kept.contains(&(c, t)) => 0,
+            Some(_) => 1,
+            None => 2,
+        }
+    }
+}
+
 /// The action error of `policy` on the demonstrations of the run in `run_dir` (its
 /// `config.yaml` says which file, trajectories and sampler; paths in it are relative to the
 /// working directory, as when the run was started).
@@ -60,10 +92,7 @@ pub fn action_error(run_dir: &Path, policy: &Path, registry: &EnvRegistry) -> Re
         });
     }
     let sel = select(&cfg, env.as_ref())?;
-    let kept: HashSet<(usize, usize)> = sel.set.origin().iter().copied().collect();
-    let chosen_pos: Vec<Option<usize>> = (0..sel.all.len())
-        .map(|i| sel.chosen_idx.iter().position(|&c| c == i))
-        .collect();
+    let partition = Partition::new(&sel);
     let (center, half) = action_affine(env.as_ref());
     let norm = pf.normalizer();
     let (od, ad) = (pf.obs_dim, pf.act_dim);
@@ -94,16 +123,12 @@ pub fn action_error(run_dir: &Path, policy: &Path, registry: &EnvRegistry) -> Re
                     message: format!("non-finite action at step {t} of trajectory {i}"),
                 });
             }
-            let k = match chosen_pos[i] {
-                Some(c) if kept.contains(&(c, t)) => 0,
-                Some(_) => 1,
-                None => 2,
-            };
+            let k = partition.part(i, t);
             acc[k].0 += err;
             acc[k].1 += 1;
         }
     }
-    let parts = ["kept", "dropped", "other"]
+    let parts = PART_NAMES
         .into_iter()
         .zip(acc)
         .map(|(part, (sum, n))| PartError {
