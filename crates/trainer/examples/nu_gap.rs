@@ -8,9 +8,8 @@
 //! steps and high on the dropped ones *with the expert's actions* has learned which states
 //! are examples, not which actions are the expert's: its action-gradient says little there.
 use std::path::PathBuf;
-use trainer::action_error::{PART_NAMES, Partition};
-use trainer::expert::{encode_obs, select};
-use trainer::policy::action_affine;
+use trainer::action_error::{PART_NAMES, visit_steps};
+use trainer::expert::select;
 use trainer::{Checkpoint, Config, EnvRegistry, PolicyFile};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -26,13 +25,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let sigmoid = learner.hp().sigmoid(learner.algo());
     let nu = learner.nu();
     let sel = select(&cfg, env.as_ref())?;
-    let partition = Partition::new(&sel);
-    let (center, half) = action_affine(env.as_ref());
-    let norm = pf.normalizer();
-    let (od, ad) = (pf.obs_dim, pf.act_dim);
-    let mut obs = vec![0.0f32; od + 1];
-    let mut raw = vec![0.0f64; od];
-    let mut x = vec![0.0f32; od + 1 + ad];
+    let od = pf.obs_dim;
+    let mut x = vec![0.0f32; od + 1 + pf.act_dim];
     let (mut scratch, mut out) = (Vec::new(), [0.0f32; 1]);
     let mut value = |x: &[f32]| {
         nu.forward_row(x, &mut scratch, &mut out);
@@ -41,26 +35,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     // [kept, dropped, other] × (Σ ν(s,a*), Σ ν(s,π), n)
     let mut acc = [(0.0f64, 0.0f64, 0usize); 3];
-    for (i, traj) in sel.all.iter().enumerate() {
-        for t in 0..traj.len() {
-            for (r, &v) in raw.iter_mut().zip(traj.state(t)) {
-                *r = f64::from(v);
-            }
-            encode_obs(&raw, &norm, &mut obs)?;
-            x[..=od].copy_from_slice(&obs);
-            for (j, &a) in traj.action(t).iter().enumerate() {
-                x[od + 1 + j] = ((f64::from(a) - center[j]) / half[j]) as f32;
-            }
-            let v_exp = value(&x);
-            let (s, a) = x.split_at_mut(od + 1);
-            pf.actor.mode(s, a);
-            let v_pi = value(&x);
-            let k = partition.part(i, t);
-            acc[k].0 += v_exp;
-            acc[k].1 += v_pi;
-            acc[k].2 += 1;
+    visit_steps(&sel, env.as_ref(), &pf.normalizer(), |step| {
+        let (s, a) = x.split_at_mut(od + 1);
+        s.copy_from_slice(step.obs);
+        for (o, &v) in a.iter_mut().zip(step.action) {
+            *o = v as f32;
         }
-    }
+        let v_exp = value(&x);
+        let (s, a) = x.split_at_mut(od + 1);
+        pf.actor.mode(s, a);
+        let v_pi = value(&x);
+        let k = &mut acc[step.part];
+        k.0 += v_exp;
+        k.1 += v_pi;
+        k.2 += 1;
+        Ok(())
+    })?;
     println!(
         "{} (update {}, sigmoid {sigmoid}): mean ν",
         dir.display(),
