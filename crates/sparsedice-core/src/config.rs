@@ -15,6 +15,8 @@ pub enum Algo {
     /// ValueDICE + the SparseDice regularisers and a sigmoid on ν.
     #[serde(rename = "sparsedice")]
     SparseDice,
+    /// Discriminator-Actor-Critic: a GAN discriminator on (s, a) rewards a twin-critic SAC.
+    Dac,
 }
 
 impl Algo {
@@ -23,6 +25,7 @@ impl Algo {
             Algo::Bc => "bc",
             Algo::ValueDice => "valuedice",
             Algo::SparseDice => "sparsedice",
+            Algo::Dac => "dac",
         }
     }
 }
@@ -138,6 +141,86 @@ pub enum BatchNorm {
     Output,
 }
 
+/// DAC's own hyper-parameters (`learner.dac`; only valid with `algo: dac`). The actor uses
+/// `pi_lr`, the critics `hidden`, and both `gamma`, `tau`, `orth_weight` and Adam's betas.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DacParams {
+    /// Adam rate of the two critics.
+    pub critic_lr: f64,
+    /// Adam rate of the discriminator.
+    pub disc_lr: f64,
+    /// Weight of the discriminator's gradient penalty `(‖∇D‖ − 1)²` at interpolates.
+    pub disc_gp_weight: f64,
+    /// Width of the discriminator's two tanh layers.
+    pub disc_hidden: usize,
+    /// Initial SAC temperature α.
+    pub alpha_init: f64,
+    /// Adam rate of log α.
+    pub alpha_lr: f64,
+    pub learn_alpha: bool,
+    /// Target entropy of the temperature loss; `None` = −|A|.
+    pub target_entropy: Option<f64>,
+    /// The actor (and temperature, and target critics) step every this many critic steps.
+    pub actor_update_freq: usize,
+}
+
+impl Default for DacParams {
+    /// google-research `value_dice` `train_eval.py` with `--algo dac`.
+    fn default() -> Self {
+        DacParams {
+            critic_lr: 1e-3,
+            disc_lr: 1e-3,
+            disc_gp_weight: 10.0,
+            disc_hidden: 256,
+            alpha_init: 0.1,
+            alpha_lr: 1e-3,
+            learn_alpha: true,
+            target_entropy: None,
+            actor_update_freq: 1,
+        }
+    }
+}
+
+impl DacParams {
+    pub fn validate(&self) -> Result<(), CoreError> {
+        let bad = |field: &'static str, why: String| Err(CoreError::Config { field, why });
+        for (f, v) in [
+            ("dac.critic_lr", self.critic_lr),
+            ("dac.disc_lr", self.disc_lr),
+            ("dac.alpha_lr", self.alpha_lr),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(f, format!("must be finite and ≥ 0, got {v}"));
+            }
+        }
+        if !(self.disc_gp_weight.is_finite() && self.disc_gp_weight >= 0.0) {
+            return bad(
+                "dac.disc_gp_weight",
+                format!("must be finite and ≥ 0, got {}", self.disc_gp_weight),
+            );
+        }
+        if !(self.alpha_init.is_finite() && self.alpha_init > 0.0) {
+            return bad(
+                "dac.alpha_init",
+                format!("must be finite and > 0, got {}", self.alpha_init),
+            );
+        }
+        if let Some(t) = self.target_entropy
+            && !t.is_finite()
+        {
+            return bad("dac.target_entropy", format!("must be finite, got {t}"));
+        }
+        if self.disc_hidden == 0 {
+            return bad("dac.disc_hidden", "must be ≥ 1".into());
+        }
+        if self.actor_update_freq == 0 {
+            return bad("dac.actor_update_freq", "must be ≥ 1".into());
+        }
+        Ok(())
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HyperParams {
@@ -174,6 +257,8 @@ pub struct HyperParams {
     /// Threads one update is split over (1 or 2 make sense here; results are bitwise
     /// reproducible for a fixed thread count, and differ in the last bits between counts).
     pub threads: usize,
+    /// DAC's options (`None` = their defaults under `algo: dac`; refused for other algorithms).
+    pub dac: Option<DacParams>,
 }
 
 impl Default for HyperParams {
@@ -201,6 +286,7 @@ impl Default for HyperParams {
             bc_clip: 1e-6,
             bc_loss: BcLoss::Nll,
             threads: 1,
+            dac: None,
         }
     }
 }
@@ -220,8 +306,28 @@ impl HyperParams {
         }
     }
 
+    /// DAC's options in effect (defaults when unset).
+    pub fn dac_params(&self) -> DacParams {
+        self.dac.unwrap_or_default()
+    }
+
+    /// [`HyperParams::validate`] plus the options that only one algorithm takes.
+    pub fn validate_for(&self, algo: Algo) -> Result<(), CoreError> {
+        self.validate()?;
+        if self.dac.is_some() && algo != Algo::Dac {
+            return Err(CoreError::Config {
+                field: "dac",
+                why: format!("DAC options are only for algo dac, not {}", algo.name()),
+            });
+        }
+        Ok(())
+    }
+
     pub fn validate(&self) -> Result<(), CoreError> {
         let bad = |field: &'static str, why: String| Err(CoreError::Config { field, why });
+        if let Some(d) = &self.dac {
+            d.validate()?;
+        }
         let finite = [
             ("gamma", self.gamma),
             ("alpha", self.alpha),
@@ -240,8 +346,21 @@ impl HyperParams {
             }
         }
         for (i, w) in self.weights.as_array().iter().enumerate() {
-            if !w.is_finite() {
-                return bad("weights", format!("term {} weight is {w}", i + 1));
+            if !(w.is_finite() && *w >= 0.0) {
+                return bad(
+                    "weights",
+                    format!("term {} weight must be finite and ≥ 0, got {w}", i + 1),
+                );
+            }
+        }
+        for (f, v) in [
+            ("gp_weight", self.gp_weight),
+            ("orth_weight", self.orth_weight),
+            ("nu_lr", self.nu_lr),
+            ("pi_lr", self.pi_lr),
+        ] {
+            if v < 0.0 {
+                return bad(f, format!("must be ≥ 0, got {v}"));
             }
         }
         if !(0.0..1.0).contains(&self.gamma) {

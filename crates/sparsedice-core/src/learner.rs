@@ -11,6 +11,7 @@ use crate::actor::{Actor, ActorCache};
 use crate::bc::bc_loss_grad;
 use crate::bn;
 use crate::config::{Algo, ContrastActions, HyperParams};
+use crate::dac::{DacBatch, DacCtx, DacState, DacStats, DacWork};
 use crate::engine::Engine;
 use crate::error::CoreError;
 use crate::nn::Mlp;
@@ -31,6 +32,11 @@ pub struct Batch<'a> {
     pub rb_s: &'a [f32],
     pub rb_a: &'a [f32],
     pub rb_s2: &'a [f32],
+    /// DAC only: the SAC batch, drawn from the expert examples and the policy's transitions
+    /// together (empty for the other algorithms).
+    pub sac_s: &'a [f32],
+    pub sac_a: &'a [f32],
+    pub sac_s2: &'a [f32],
 }
 
 /// Values of one update (unweighted terms; `None` = term disabled).
@@ -47,6 +53,8 @@ pub struct UpdateStats {
     pub sd: [Option<f32>; 7],
     /// BC only: the BC objective (mean −log π(a*|s*), or the mode MSE; see [`crate::BcLoss`]).
     pub bc_loss: f32,
+    /// DAC only: the discriminator, critic and temperature values.
+    pub dac: Option<DacStats>,
 }
 
 impl UpdateStats {
@@ -65,6 +73,9 @@ impl UpdateStats {
             if let Some(x) = x {
                 v.push((SD_TERM_NAMES[k], *x));
             }
+        }
+        if let Some(d) = &self.dac {
+            v.extend(DacStats::NAMES.into_iter().zip(d.values()));
         }
         v
     }
@@ -115,8 +126,12 @@ pub struct Learner {
     pi_opt: Adam,
     rng: Pcg64,
     updates: u64,
+    /// DAC's discriminator, critics and temperature (`None` for the other algorithms).
+    dac: Option<DacState>,
     #[serde(skip)]
     work: Option<Box<Work>>,
+    #[serde(skip)]
+    dac_work: Option<Box<DacWork>>,
 }
 
 impl Learner {
@@ -129,7 +144,7 @@ impl Learner {
         hp: &HyperParams,
         seed: u64,
     ) -> Result<Self, CoreError> {
-        hp.validate()?;
+        hp.validate_for(algo)?;
         if obs_dim == 0 || act_dim == 0 {
             return Err(CoreError::Config {
                 field: "obs_dim/act_dim",
@@ -146,6 +161,8 @@ impl Learner {
             log_std_max: hp.log_std_max,
         };
         let adam = |n: usize, lr: f64| Adam::new(n, lr, hp.adam_beta1, hp.adam_beta2, hp.adam_eps);
+        let dac = (algo == Algo::Dac)
+            .then(|| DacState::new(obs_dim, act_dim, hp, &hp.dac_params(), &mut rng));
         Ok(Learner {
             algo,
             hp: hp.clone(),
@@ -162,7 +179,9 @@ impl Learner {
             pi,
             rng,
             updates: 0,
+            dac,
             work: None,
+            dac_work: None,
         })
     }
 
@@ -183,6 +202,14 @@ impl Learner {
     }
     pub fn target_actor(&self) -> &Actor {
         &self.tgt_pi
+    }
+    /// DAC's discriminator, critics and temperature (`None` for the other algorithms).
+    pub fn dac(&self) -> Option<&DacState> {
+        self.dac.as_ref()
+    }
+    /// Mutable access to DAC's state (tests, surgery).
+    pub fn dac_mut(&mut self) -> Option<&mut DacState> {
+        self.dac.as_mut()
     }
     /// Updates applied so far.
     pub fn updates(&self) -> u64 {
@@ -234,8 +261,9 @@ impl Learner {
         let needs_contrast = self.algo == Algo::SparseDice
             && self.hp.weights.expert_contrastive != 0.0
             && self.hp.contrast_actions == ContrastActions::Expert;
-        let dice = self.algo != Algo::Bc;
-        let fields: [(&'static str, &[f32], usize, bool); 7] = [
+        let dice = matches!(self.algo, Algo::ValueDice | Algo::SparseDice);
+        let dac = self.algo == Algo::Dac;
+        let fields: [(&'static str, &[f32], usize, bool); 10] = [
             ("expert_s", batch.expert_s, b * s, true),
             ("expert_a", batch.expert_a, b * a, true),
             ("expert_s2", batch.expert_s2, b * s, dice),
@@ -245,9 +273,12 @@ impl Learner {
                 b * a,
                 needs_contrast,
             ),
-            ("rb_s", batch.rb_s, b * s, dice),
-            ("rb_a", batch.rb_a, b * a, dice),
+            ("rb_s", batch.rb_s, b * s, dice || dac),
+            ("rb_a", batch.rb_a, b * a, dice || dac),
             ("rb_s2", batch.rb_s2, b * s, dice),
+            ("sac_s", batch.sac_s, b * s, dac),
+            ("sac_a", batch.sac_a, b * a, dac),
+            ("sac_s2", batch.sac_s2, b * s, dac),
         ];
         for (field, x, expected, needed) in fields {
             if !needed {
@@ -322,6 +353,13 @@ impl Learner {
         let result = match self.algo {
             Algo::Bc => self.compute_bc(batch, b, step),
             Algo::ValueDice | Algo::SparseDice => self.compute_dice(batch, b, step),
+            Algo::Dac => {
+                let r = self.update_dac(batch, step);
+                if r.is_err() {
+                    self.rng = rng_before;
+                }
+                return r;
+            }
         };
         let stats = match result {
             Ok(s) => s,
@@ -354,6 +392,44 @@ impl Learner {
         })?;
         check_finite(&self.nu_bn, step, |_| "parameter nu.batch_norm".to_string())?;
         Ok(stats)
+    }
+
+    /// DAC steps its own networks and the actor (see [`crate::dac`]).
+    fn update_dac(&mut self, batch: &Batch, step: u64) -> Result<UpdateStats, CoreError> {
+        let params = self.hp.dac_params();
+        let dac = self.dac.as_mut().ok_or_else(|| CoreError::Config {
+            field: "algo",
+            why: "a DAC learner without DAC state".into(),
+        })?;
+        let work = self.dac_work.get_or_insert_with(Box::default);
+        let ctx = DacCtx {
+            params: &params,
+            gamma: self.hp.gamma,
+            tau: self.hp.tau,
+            orth_weight: self.hp.orth_weight,
+            actor: &mut self.pi,
+            actor_opt: &mut self.pi_opt,
+            rng: &mut self.rng,
+            step,
+        };
+        let db = DacBatch {
+            expert_s: batch.expert_s,
+            expert_a: batch.expert_a,
+            policy_s: batch.rb_s,
+            policy_a: batch.rb_a,
+            sac_s: batch.sac_s,
+            sac_a: batch.sac_a,
+            sac_s2: batch.sac_s2,
+        };
+        let d = dac.update(ctx, &db, work)?;
+        self.updates = step;
+        Ok(UpdateStats {
+            nu_loss: d.disc_loss + params.disc_gp_weight as f32 * d.disc_gp,
+            pi_loss: d.pi_loss.unwrap_or(dac.last_pi_loss),
+            orth_reg: d.orth_reg,
+            dac: Some(d),
+            ..UpdateStats::default()
+        })
     }
 
     fn compute_bc(&mut self, batch: &Batch, b: usize, step: u64) -> Result<UpdateStats, CoreError> {
@@ -561,6 +637,7 @@ fn stats_of(t: &Terms) -> UpdateStats {
         orth_reg: t.orth_reg as f32,
         sd: t.sd.map(|x| x.map(|v| v as f32)),
         bc_loss: 0.0,
+        dac: None,
     }
 }
 

@@ -16,6 +16,7 @@ pub mod bc;
 pub mod bn;
 pub mod case;
 pub mod config;
+pub mod dac;
 pub mod engine;
 pub mod error;
 pub mod learner;
@@ -31,7 +32,10 @@ pub mod sparsedice;
 pub mod valuedice;
 
 pub use actor::Actor;
-pub use config::{Algo, BatchNorm, BcLoss, ContrastActions, GpOn, HyperParams, SparseDiceWeights};
+pub use config::{
+    Algo, BatchNorm, BcLoss, ContrastActions, DacParams, GpOn, HyperParams, SparseDiceWeights,
+};
+pub use dac::DacStats;
 pub use error::CoreError;
 pub use learner::{Batch, Learner, UpdateStats};
 pub use nn::Mlp;

@@ -21,6 +21,9 @@ pub trait Real:
     fn exp(self) -> Self;
     fn ln(self) -> Self;
     fn tanh(self) -> Self;
+    /// `tanh` for wide element-wise passes: a vectorisable rational approximation in f32
+    /// (within 5e-7 of `tanh`), the exact `tanh` in f64 (the gradient checks).
+    fn tanh_fast(self) -> Self;
     fn atanh(self) -> Self;
     fn sqrt(self) -> Self;
     fn powi(self, n: i32) -> Self;
@@ -30,7 +33,7 @@ pub trait Real:
 }
 
 macro_rules! impl_real {
-    ($t:ty) => {
+    ($t:ty, $fast:expr) => {
         impl Real for $t {
             #[inline(always)]
             fn lit(x: f64) -> Self {
@@ -51,6 +54,10 @@ macro_rules! impl_real {
             #[inline(always)]
             fn tanh(self) -> Self {
                 <$t>::tanh(self)
+            }
+            #[inline(always)]
+            fn tanh_fast(self) -> Self {
+                $fast(self)
             }
             #[inline(always)]
             fn atanh(self) -> Self {
@@ -79,8 +86,45 @@ macro_rules! impl_real {
         }
     };
 }
-impl_real!(f32);
-impl_real!(f64);
+impl_real!(f32, tanh_rational);
+impl_real!(f64, f64::tanh);
+
+/// Eigen's float `tanh`: `x·P(x²)/Q(x²)` on `[−7.9, 7.9]` (±1 to f32 precision beyond),
+/// no branches or calls, so loops over it vectorise.
+#[inline(always)]
+fn tanh_rational(x: f32) -> f32 {
+    let x = x.clamp(-7.905_311, 7.905_311);
+    let x2 = x * x;
+    let p = ((((((-2.760_768_5e-16f32 * x2 + 2.000_188e-13) * x2 - 8.604_672e-11) * x2
+        + 5.122_297e-8)
+        * x2
+        + 1.485_722_4e-5)
+        * x2
+        + 6.372_619_3e-4)
+        * x2
+        + 4.893_524_6e-3)
+        * x;
+    let q = ((1.198_258_4e-6f32 * x2 + 1.185_347e-4) * x2 + 2.268_434_6e-3) * x2 + 4.893_525e-3;
+    p / q
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn rational_tanh_is_within_5e7_of_tanh() {
+        let mut worst = 0.0f64;
+        for i in -200_000..=200_000 {
+            let x = i as f32 * 1e-4;
+            let err = (super::tanh_rational(x) as f64 - (x as f64).tanh()).abs();
+            worst = worst.max(err);
+        }
+        for x in [-1e4f32, -50.0, 50.0, 1e4] {
+            assert_eq!(super::tanh_rational(x).abs(), 1.0f32.min(super::tanh_rational(x).abs()));
+            assert!((super::tanh_rational(x).abs() - 1.0).abs() < 1e-6);
+        }
+        assert!(worst < 5e-7, "max error {worst:e}");
+    }
+}
 
 /// Logistic sigmoid.
 #[inline(always)]

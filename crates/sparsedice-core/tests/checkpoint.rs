@@ -6,7 +6,7 @@ use support::*;
 
 #[test]
 fn resume_is_bit_exact() {
-    for algo in [Algo::Bc, Algo::ValueDice, Algo::SparseDice] {
+    for algo in [Algo::Bc, Algo::ValueDice, Algo::SparseDice, Algo::Dac] {
         let hp = hp();
         let mut straight = learner(algo, &hp, 5);
         train(&mut straight, 0, 9);

@@ -6,7 +6,7 @@ use support::*;
 
 #[test]
 fn same_seed_same_bits_every_algo() {
-    for algo in [Algo::Bc, Algo::ValueDice, Algo::SparseDice] {
+    for algo in [Algo::Bc, Algo::ValueDice, Algo::SparseDice, Algo::Dac] {
         for threads in [1, 2] {
             let hp = sparsedice_core::HyperParams { threads, ..hp() };
             let mut a = learner(algo, &hp, 42);

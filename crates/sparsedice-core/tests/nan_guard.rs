@@ -113,3 +113,41 @@ fn nan_hidden_weight_shows_up_in_the_gradient_penalty() {
         "{err}"
     );
 }
+
+#[test]
+fn dac_failure_mid_update_restores_every_network() {
+    // A NaN in critic 2's output layer is found after the discriminator has stepped: the
+    // discriminator must be rolled back too, so the learner is exactly as before.
+    let mut l = learner(Algo::Dac, &hp(), 2);
+    train(&mut l, 0, 3);
+    let q2 = &mut l.dac_mut().expect("dac state").q[1];
+    let w2 = q2.offsets()[4];
+    q2.data[w2] = f32::NAN;
+    let before = bincode::serialize(&l).expect("serialize");
+    let err = l
+        .update(&Data::new(3).batch())
+        .expect_err("NaN must be caught");
+    match &err {
+        CoreError::NonFinite { step, what } => {
+            assert_eq!(*step, 4, "{err}");
+            assert!(what.starts_with("loss term critic_loss"), "{err}");
+        }
+        other => panic!("wrong error {other:?}"),
+    }
+    assert_eq!(l.updates(), 3);
+    assert_eq!(
+        bincode::serialize(&l).expect("serialize"),
+        before,
+        "failed DAC update changed the state"
+    );
+}
+
+#[test]
+fn dac_learner_refuses_missing_sac_batch() {
+    let mut l = learner(Algo::Dac, &hp(), 2);
+    let d = Data::new(0);
+    let mut b = d.batch();
+    b.sac_s2 = &[];
+    let err = l.update(&b).expect_err("sac_s2 is required");
+    assert!(err.to_string().contains("sac_s2"), "{err}");
+}

@@ -101,6 +101,29 @@ pub enum NormStats {
     Dense,
 }
 
+/// How actions are chosen while collecting data.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Exploration {
+    /// `sample` for DAC (as its reference acts), `mode_noise` otherwise.
+    Auto,
+    /// `a ~ π(·|s)`, the tanh-Gaussian's own sample.
+    Sample,
+    /// `clip(tanh μ(s) + N(0, action_noise²), −1, 1)` (ValueDICE's reference).
+    ModeNoise,
+}
+
+impl Exploration {
+    /// What `auto` means for `algo`.
+    pub fn resolve(self, algo: Algo) -> Exploration {
+        match (self, algo) {
+            (Exploration::Auto, Algo::Dac) => Exploration::Sample,
+            (Exploration::Auto, _) => Exploration::ModeNoise,
+            (e, _) => e,
+        }
+    }
+}
+
 /// Options passed to the environment constructor.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -128,7 +151,7 @@ pub struct Config {
     /// library user registered.
     pub env: String,
     pub env_options: EnvConfig,
-    /// `bc`, `valuedice` or `sparsedice`.
+    /// `bc`, `valuedice`, `sparsedice` or `dac`.
     pub algo: Algo,
     /// Seeds everything: trajectory choice, subsampling, learner, loop, train env (`seed`) and
     /// evaluation env (`seed + 1`).
@@ -161,6 +184,9 @@ pub struct Config {
     pub batch_size: usize,
     /// Std of the Gaussian noise added to the mode action while acting (then clipped to [-1, 1]).
     pub action_noise: f64,
+    /// How the agent explores once past `random_steps`: `auto` (DAC samples from its policy,
+    /// the others add `action_noise` to the mode action), `sample` or `mode_noise`.
+    pub exploration: Exploration,
     /// Absorbing->absorbing transitions added to the replay buffer after a termination.
     #[serde(deserialize_with = "count::usize")]
     pub absorbing_per_episode: usize,
@@ -207,6 +233,7 @@ impl Default for Config {
             start_training: 1000,
             batch_size: 256,
             action_noise: 0.1,
+            exploration: Exploration::Auto,
             absorbing_per_episode: 10,
             replay_capacity: None,
             eval_interval: 1000,
@@ -349,6 +376,15 @@ impl Config {
                 "must be at least 1 (or null for unbounded)".into(),
             );
         }
+        if self.updates_per_step == 0 {
+            return bad(
+                "updates_per_step",
+                "must be at least 1 (0 would never train)".into(),
+            );
+        }
+        if let Err(e) = self.learner.validate_for(self.algo) {
+            return bad("learner", e.to_string());
+        }
         if self.algo != Algo::Bc && self.start_training == 0 {
             return bad(
                 "start_training",
@@ -417,6 +453,7 @@ pub fn algo_name(algo: Algo) -> &'static str {
         Algo::Bc => "bc",
         Algo::ValueDice => "valuedice",
         Algo::SparseDice => "sparsedice",
+        Algo::Dac => "dac",
     }
 }
 

@@ -36,6 +36,16 @@ impl ExpertData {
         self.a.is_empty()
     }
 
+    /// Row `i` as (s, a, s′).
+    pub fn row(&self, i: usize) -> (&[f32], &[f32], &[f32]) {
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        (
+            &self.s[i * od..(i + 1) * od],
+            &self.a[i * ad..(i + 1) * ad],
+            &self.s2[i * od..(i + 1) * od],
+        )
+    }
+
     /// Fill an expert batch (rows uniformly with replacement) and the contrast actions ã
     /// (drawn independently from the kept expert actions).
     pub fn sample<R: Rng>(&self, rng: &mut R, b: &mut BatchBuffers) {
@@ -63,6 +73,10 @@ pub struct BatchBuffers {
     pub rb_s: Vec<f32>,
     pub rb_a: Vec<f32>,
     pub rb_s2: Vec<f32>,
+    /// DAC's SAC batch (expert examples and policy transitions together); empty otherwise.
+    pub sac_s: Vec<f32>,
+    pub sac_a: Vec<f32>,
+    pub sac_s2: Vec<f32>,
 }
 
 impl BatchBuffers {
@@ -76,7 +90,18 @@ impl BatchBuffers {
             rb_s: vec![0.0; rows * obs_dim],
             rb_a: vec![0.0; rows * act_dim],
             rb_s2: vec![0.0; rows * obs_dim],
+            sac_s: Vec::new(),
+            sac_a: Vec::new(),
+            sac_s2: Vec::new(),
         }
+    }
+
+    /// Also hold DAC's SAC batch.
+    pub fn with_sac(mut self, obs_dim: usize, act_dim: usize) -> Self {
+        self.sac_s = vec![0.0; self.rows * obs_dim];
+        self.sac_a = vec![0.0; self.rows * act_dim];
+        self.sac_s2 = vec![0.0; self.rows * obs_dim];
+        self
     }
 
     /// BC has no replay data: the replay half mirrors the expert half (unused by its loss).
@@ -95,6 +120,9 @@ impl BatchBuffers {
             rb_s: &self.rb_s,
             rb_a: &self.rb_a,
             rb_s2: &self.rb_s2,
+            sac_s: &self.sac_s,
+            sac_a: &self.sac_a,
+            sac_s2: &self.sac_s2,
         }
     }
 }

@@ -28,7 +28,7 @@ pub const COLUMNS: [&str; 14] = [
 /// (one row per evaluation, like metrics.csv); a term the algorithm does not compute is empty.
 /// Spelled out (a stable file format) rather than built from `UpdateStats::named()` and
 /// `SD_TERM_NAMES`; a unit test pins the two lists to each other.
-pub const LOSS_COLUMNS: [&str; 17] = [
+pub const LOSS_COLUMNS: [&str; 27] = [
     "env_step",
     "update",
     "nu_loss",
@@ -46,6 +46,16 @@ pub const LOSS_COLUMNS: [&str; 17] = [
     "bellman",
     "bc",
     "self_imitation",
+    "disc_loss",
+    "disc_gp",
+    "disc_expert_logit",
+    "disc_policy_logit",
+    "critic_loss",
+    "q_mean",
+    "reward_mean",
+    "alpha",
+    "alpha_loss",
+    "entropy",
 ];
 
 /// Columns that depend on the machine's speed, not on the run.

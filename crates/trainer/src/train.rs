@@ -5,17 +5,19 @@
 //! repeat until max_env_steps:
 //!     a = uniform[-1,1]                       while t < random_steps
 //!       = clip(tanh(μ(s)) + N(0, σ²), -1, 1)  afterwards (σ = action_noise)
+//!       ~ π(·|s)                              instead, for DAC (`exploration`)
 //!     s' = env.step(a); termination -> s' = absorbing, plus `absorbing_per_episode`
 //!          absorbing->absorbing transitions (bounded by the steps left in the episode)
 //!     replay <- (s, a, s')
-//!     t >= start_training: `updates_per_step` learner updates on (expert batch, replay batch)
+//!     t >= start_training: `updates_per_step` learner updates on (expert batch, replay batch;
+//!          DAC also a SAC batch drawn from expert ∪ replay)
 //!     every eval_interval steps: evaluate on the second core, one metrics row
 //!     every checkpoint_interval steps, on SIGINT/SIGTERM: checkpoint
 //! ```
 //! `bc` runs the same schedule without touching the env or the replay buffer.
 
 use crate::checkpoint::{Checkpoint, LoopState};
-use crate::config::{Config, algo_name};
+use crate::config::{Config, Exploration, algo_name};
 use crate::error::{Result, TrainError};
 use crate::expert::{self, BatchBuffers, ExpertData, encode_obs};
 use crate::metrics::{LOSS_COLUMNS, MetricsWriter, Row};
@@ -424,11 +426,15 @@ fn run_loop<'s>(
         center,
         half,
         act: vec![0.0; act_dim],
+        noise: vec![0.0; act_dim],
         env_act: vec![0.0; act_dim],
         next_obs: vec![0.0; s_dim],
         step: envs::Step::default(),
     };
     let mut buffers = BatchBuffers::new(cfg.batch_size, s_dim, act_dim);
+    if cfg.algo == Algo::Dac {
+        buffers = buffers.with_sac(s_dim, act_dim);
+    }
     let mut eval_env = Some(eval_env);
     let mut pending: Option<PendingEval<'s>> = None;
     let eval_seed = cfg.seed + 1;
@@ -544,6 +550,7 @@ struct StepScratch {
     center: Vec<f64>,
     half: Vec<f64>,
     act: Vec<f32>,
+    noise: Vec<f32>,
     env_act: Vec<f64>,
     next_obs: Vec<f32>,
     step: envs::Step,
@@ -555,6 +562,14 @@ fn env_step(run: &mut Run, cfg: &Config, x: &mut StepScratch) -> Result<()> {
     if run.state.env_step < cfg.random_steps {
         for a in x.act.iter_mut() {
             *a = run.rng.random_range(-1.0f32..=1.0);
+        }
+    } else if cfg.exploration.resolve(cfg.algo) == Exploration::Sample {
+        for e in x.noise.iter_mut() {
+            *e = run.rng.sample(StandardNormal);
+        }
+        run.learner.actor().sample(&run.state.obs, &x.noise, &mut x.act);
+        if x.act.iter().any(|a| !a.is_finite()) {
+            return Err(run.diverged("the actor produced a non-finite action".into()));
         }
     } else {
         run.learner.actor().mode(&run.state.obs, &mut x.act);
@@ -616,6 +631,9 @@ fn update(run: &mut Run, bc: bool, buffers: &mut BatchBuffers, opts: &TrainOptio
             &mut buffers.rb_a,
             &mut buffers.rb_s2,
         );
+        if run.cfg.algo == Algo::Dac {
+            sample_sac_batch(&run.expert, &run.replay, &mut run.rng, buffers);
+        }
     }
     if opts.inject_nan_at_update == Some(run.learner.updates()) {
         buffers.expert_s.iter_mut().for_each(|x| *x = f32::NAN);
@@ -630,13 +648,15 @@ fn update(run: &mut Run, bc: bool, buffers: &mut BatchBuffers, opts: &TrainOptio
     let s = &mut run.state;
     s.nu_loss_sum += stats.nu_loss as f64;
     s.pi_loss_sum += stats.pi_loss as f64;
-    let bc = run.cfg.algo == Algo::Bc;
     for (name, v) in stats.named() {
         // Each algorithm's own terms only (the others are reported as 0 by the learner).
-        let own = if bc {
-            matches!(name, "pi_loss" | "orth_reg" | "bc_loss")
-        } else {
-            name != "bc_loss"
+        let own = match run.cfg.algo {
+            Algo::Bc => matches!(name, "pi_loss" | "orth_reg" | "bc_loss"),
+            Algo::Dac => {
+                matches!(name, "nu_loss" | "pi_loss" | "orth_reg")
+                    || sparsedice_core::DacStats::NAMES.contains(&name)
+            }
+            Algo::ValueDice | Algo::SparseDice => name != "bc_loss",
         };
         if !own {
             continue;
@@ -648,6 +668,30 @@ fn update(run: &mut Run, bc: bool, buffers: &mut BatchBuffers, opts: &TrainOptio
     }
     s.interval_updates += 1;
     Ok(())
+}
+
+/// DAC's SAC batch: rows drawn uniformly from the expert examples and the policy's
+/// transitions together (the reference's SAC replay starts with the expert data, then receives
+/// every policy transition).
+fn sample_sac_batch(
+    expert: &ExpertData,
+    replay: &ReplayBuffer,
+    rng: &mut Pcg64,
+    b: &mut BatchBuffers,
+) {
+    let (od, ad) = (expert.obs_dim, expert.act_dim);
+    let (ne, total) = (expert.len(), expert.len() + replay.len());
+    for r in 0..b.rows {
+        let i = rng.random_range(0..total);
+        let (s, a, s2) = if i < ne {
+            expert.row(i)
+        } else {
+            replay.row(i - ne)
+        };
+        b.sac_s[r * od..(r + 1) * od].copy_from_slice(s);
+        b.sac_a[r * ad..(r + 1) * ad].copy_from_slice(a);
+        b.sac_s2[r * od..(r + 1) * od].copy_from_slice(s2);
+    }
 }
 
 fn progress_bar(show: bool, len: u64, pos: u64) -> ProgressBar {

@@ -1,4 +1,4 @@
-//! `updatebench --algo valuedice|sparsedice --dims hopper|ant --updates N [--threads 1|2]
+//! `updatebench --algo valuedice|sparsedice|dac|bc --dims hopper|ant --updates N [--threads 1|2]
 //! [--weights w1,…,w7]`:
 //! times the full learner update (noise, forward, backward, Adam, targets) at batch 256,
 //! hidden 256 on random data, and prints `updates_per_s=…`, the GEMM GFLOP/s achieved and a
@@ -18,6 +18,7 @@ use sparsedice_core::{Algo, Batch, HyperParams, Learner};
 enum AlgoArg {
     Valuedice,
     Sparsedice,
+    Dac,
     Bc,
 }
 
@@ -63,6 +64,7 @@ fn main() -> ExitCode {
     let algo = match a.algo {
         AlgoArg::Valuedice => Algo::ValueDice,
         AlgoArg::Sparsedice => Algo::SparseDice,
+        AlgoArg::Dac => Algo::Dac,
         AlgoArg::Bc => Algo::Bc,
     };
     let mut hp = HyperParams {
@@ -110,6 +112,12 @@ fn main() -> ExitCode {
     let mut unif =
         |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
     let (ea, ra, ca) = (unif(b * act), unif(b * act), unif(b * act));
+    // DAC's SAC rows: the same replay rows with the absorbing flag (last column) cleared, so
+    // the actor loss sees every row.
+    let mut ss = rs.clone();
+    for row in ss.chunks_exact_mut(obs) {
+        row[obs - 1] = 0.0;
+    }
     let batch = Batch {
         expert_s: &es,
         expert_a: &ea,
@@ -118,6 +126,9 @@ fn main() -> ExitCode {
         rb_s: &rs,
         rb_a: &ra,
         rb_s2: &rs2,
+        sac_s: &ss,
+        sac_a: &ra,
+        sac_s2: &rs2,
     };
     for _ in 0..a.warmup {
         if let Err(e) = learner.update(&batch) {

@@ -18,7 +18,7 @@ impl Data {
     /// Batch `k` of a deterministic stream.
     pub fn new(k: u64) -> Self {
         let mut rng = Pcg64::seed_from_u64(1000 + k);
-        let mut v = Vec::new();
+        let mut v: Vec<Vec<f32>> = Vec::new();
         for _ in 0..4 {
             v.push(
                 (0..B * S)
@@ -40,6 +40,18 @@ impl Data {
                     .collect(),
             );
         }
+        // DAC's SAC states: the replay states with the absorbing flag (last column) cleared,
+        // except row 2, which is absorbing (zeros, flag 1).
+        let mut sac = v[2].clone();
+        for (i, row) in sac.chunks_exact_mut(S).enumerate() {
+            if i == 2 {
+                row.fill(0.0);
+                row[S - 1] = 1.0;
+            } else {
+                row[S - 1] = 0.0;
+            }
+        }
+        v.push(sac);
         Data { v }
     }
     pub fn batch(&self) -> Batch<'_> {
@@ -52,6 +64,9 @@ impl Data {
             expert_a: &v[4],
             rb_a: &v[5],
             expert_contrast_a: &v[6],
+            sac_s: &v[7],
+            sac_a: &v[5],
+            sac_s2: &v[3],
         }
     }
 }
@@ -70,16 +85,24 @@ pub fn learner(algo: Algo, hp: &HyperParams, seed: u64) -> Learner {
     Learner::new(algo, S, A, hp, seed).expect("valid learner")
 }
 
-/// All parameters (ν, π, targets) as one vector, for bitwise comparisons.
+/// All parameters (ν, π, targets; DAC's discriminator, critics, targets and log α) as one
+/// vector, for bitwise comparisons.
 pub fn params(l: &Learner) -> Vec<u32> {
-    l.nu()
+    let mut v: Vec<u32> = l
+        .nu()
         .data
         .iter()
         .chain(&l.actor().net.data)
         .chain(&l.target_nu().data)
         .chain(&l.target_actor().net.data)
         .map(|x| x.to_bits())
-        .collect()
+        .collect();
+    if let Some(d) = l.dac() {
+        let nets = [&d.disc, &d.q[0], &d.q[1], &d.tgt_q[0], &d.tgt_q[1]];
+        v.extend(nets.iter().flat_map(|m| m.data.iter().map(|x| x.to_bits())));
+        v.push(d.log_alpha.to_bits());
+    }
+    v
 }
 
 pub fn train(l: &mut Learner, from: u64, n: u64) {

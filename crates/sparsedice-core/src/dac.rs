@@ -1,0 +1,994 @@
+//! DAC: a GAN discriminator on (s, a) gives the reward of a twin-critic SAC
+//! (Kostrikov et al. 2019; the form of google-research `value_dice`: `gail.py` RatioGANGP,
+//! `twin_sac.py`). Generic over the float type so the f64 gradient checks run this code.
+//!
+//! One update, in this order (each step sees the previous step's parameters):
+//! 1. **Discriminator** `D(x)`, `x = s‖a`, an MLP with tanh hidden layers and a logit output;
+//!    expert label 1, policy label 0, a gradient penalty at uniform interpolates:
+//!    `L_D = mean softplus(−D(x*)) + mean softplus(D(x)) + λ mean (‖∇ₓD(x̂)‖ − 1)²`,
+//!    `x̂ = u·x + (1 − u)·x*`, `u ~ U(0, 1)` per row.
+//! 2. **Reward** `r = D(s, a)`, the log occupancy ratio, on the SAC batch (updated D).
+//! 3. **Critics** (ReLU MLPs): `y = r + γ (min_k Q̄_k(s′, a′) − α log π(a′|s′))`,
+//!    `a′ ~ π(·|s′)`, always bootstrapping (absorbing states carry the episode's end);
+//!    `L_Q = mean (Q₁ − y)² + mean (Q₂ − y)²`.
+//! 4. **Actor** with `a ~ π(·|s)` reparameterised and the mask `m = [s is not absorbing]`:
+//!    `L_π = Σ m (α log π(a|s) − min_k Q_k(s, a)) / (Σ m + ε) + orth·R(π)`;
+//!    **temperature** `L_α = Σ m α (−log π(a|s) − H̄) / (Σ m + ε)`, stepped in `log α`.
+//! 5. `Q̄ ← τ Q + (1 − τ) Q̄`.
+//!
+//! `log π(a|s) = Σ_j [−½ε_j² − log σ_j − ½ log 2π − log(1 − tanh² u_j)]` with
+//! `u = μ + σ ε`, the last term computed as `2 (log 2 − u − softplus(−2u))` (TFP's Tanh
+//! bijector), so `∂ log π/∂u_j = 2 a_j`.
+
+use rand::RngExt;
+use rand_distr::StandardNormal;
+use rand_pcg::Pcg64;
+use serde::{Deserialize, Serialize};
+
+use crate::actor::{Actor, ActorCache, col_sum_add, mlp_backward, relu_mask};
+use crate::config::{DacParams, HyperParams};
+use crate::error::CoreError;
+use crate::linalg::{self, gemm};
+use crate::nn::{Mlp, dot};
+use crate::optim::{Adam, orth_reg, polyak};
+use crate::real::{Real, sigmoid};
+
+/// `float32` machine epsilon, the reference's guard on the mask sum.
+pub const MASK_EPS: f64 = f32::EPSILON as f64;
+
+/// `log(1 + eˣ)` without overflow.
+#[inline]
+pub fn softplus<T: Real>(x: T) -> T {
+    let zero = T::lit(0.0);
+    let ax = if x > zero { x } else { -x };
+    x.max(zero) + (T::lit(1.0) + (-ax).exp()).ln()
+}
+
+/// `log(1 − tanh² u)`, stable for large |u|.
+#[inline]
+pub fn log1m_tanh2<T: Real>(u: T) -> T {
+    T::lit(2.0) * (T::lit(std::f64::consts::LN_2) - u - softplus(T::lit(-2.0) * u))
+}
+
+/// Glorot-uniform kernels (Keras' `Dense` default, which RatioGANGP keeps), zero biases.
+pub fn glorot_mlp<R: rand::Rng>(dims: [usize; 4], rng: &mut R) -> Mlp<f32> {
+    let mut m = Mlp::zeros(dims, true);
+    for l in 0..3 {
+        let lim = (6.0 / (dims[l] + dims[l + 1]) as f64).sqrt() as f32;
+        for w in m.w_mut(l) {
+            *w = rng.random_range(-lim..lim);
+        }
+    }
+    m
+}
+
+fn concat_rows<T: Real>(dst: &mut [T], s: &[T], a: &[T], n: usize, sd: usize, ad: usize) {
+    for i in 0..n {
+        let row = &mut dst[i * (sd + ad)..(i + 1) * (sd + ad)];
+        row[..sd].copy_from_slice(&s[i * sd..(i + 1) * sd]);
+        row[sd..].copy_from_slice(&a[i * ad..(i + 1) * ad]);
+    }
+}
+
+fn bias_tanh<T: Real>(z: &mut [T], b: &[T]) {
+    for row in z.chunks_exact_mut(b.len()) {
+        for (x, &bb) in row.iter_mut().zip(b) {
+            *x = (*x + bb).tanh_fast();
+        }
+    }
+}
+
+fn zeros<T: Real>(v: &mut Vec<T>, n: usize) {
+    v.clear();
+    v.resize(n, T::lit(0.0));
+}
+
+/// Forward of the tanh discriminator: `h1 = tanh(x W0 + b0)`, `h2 = tanh(h1 W1 + b1)`,
+/// `out = h2 W2 + b2` (the logit).
+pub fn disc_forward<T: Real>(
+    d: &Mlp<T>,
+    x: &[T],
+    n: usize,
+    h1: &mut Vec<T>,
+    h2: &mut Vec<T>,
+    out: &mut Vec<T>,
+) {
+    let [d0, d1, d2, _] = d.dims;
+    zeros(h1, n * d1);
+    zeros(h2, n * d2);
+    zeros(out, n);
+    gemm(h1, linalg::n(x, n, d0), linalg::n(d.w(0), d0, d1), false);
+    bias_tanh(h1, d.b(0));
+    gemm(h2, linalg::n(h1, n, d1), linalg::n(d.w(1), d1, d2), false);
+    bias_tanh(h2, d.b(1));
+    let (w2, b2) = (d.w(2), d.b(2)[0]);
+    for (o, row) in out.iter_mut().zip(h2.chunks_exact(d2)) {
+        *o = dot(row, w2) + b2;
+    }
+}
+
+/// Buffers of the discriminator step (reused across updates).
+#[derive(Clone, Debug, Default)]
+pub struct DiscWork<T> {
+    x: Vec<T>,
+    h1: Vec<T>,
+    h2: Vec<T>,
+    out: Vec<T>,
+    dout: Vec<T>,
+    dh1: Vec<T>,
+    dh2: Vec<T>,
+    // GP rows: unit backward (δ2, q1 = δ2 W1ᵀ, δ1, g = ∇ₓD) and its adjoints.
+    delta2: Vec<T>,
+    q1: Vec<T>,
+    delta1: Vec<T>,
+    g: Vec<T>,
+    gg: Vec<T>,
+    d_delta1: Vec<T>,
+    d_q1: Vec<T>,
+    d_delta2: Vec<T>,
+}
+
+/// Discriminator loss values.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DiscLoss<T> {
+    /// `mean softplus(−D(x*)) + mean softplus(D(x))`.
+    pub gan: T,
+    /// `mean (‖∇ₓD(x̂)‖ − 1)²` (unweighted).
+    pub gp: T,
+    /// Mean logit on expert and policy rows (how far apart D holds them).
+    pub expert_logit: T,
+    pub policy_logit: T,
+}
+
+/// Step 1: `L_D` and `∂L_D/∂θ_D` (into `grad`, overwritten). Rows `n`; `x*`, `x` are
+/// `[n, S+A]`; `u` has one interpolation weight per row.
+pub fn disc_loss_grad<T: Real>(
+    d: &Mlp<T>,
+    expert_x: &[T],
+    policy_x: &[T],
+    u: &[T],
+    gp_weight: f64,
+    w: &mut DiscWork<T>,
+    grad: &mut Mlp<T>,
+) -> DiscLoss<T> {
+    let [d0, d1, d2, _] = d.dims;
+    let n = u.len();
+    let one = T::lit(1.0);
+    // Rows: [expert; policy; interpolates].
+    zeros(&mut w.x, 3 * n * d0);
+    w.x[..n * d0].copy_from_slice(&expert_x[..n * d0]);
+    w.x[n * d0..2 * n * d0].copy_from_slice(&policy_x[..n * d0]);
+    for i in 0..n {
+        for k in 0..d0 {
+            let (e, p) = (expert_x[i * d0 + k], policy_x[i * d0 + k]);
+            w.x[(2 * n + i) * d0 + k] = u[i] * p + (one - u[i]) * e;
+        }
+    }
+    disc_forward(d, &w.x, 3 * n, &mut w.h1, &mut w.h2, &mut w.out);
+    let inv_n = T::lit(1.0 / n as f64);
+    let mut loss = DiscLoss::default();
+    // ∂L/∂logit per row (0 on GP rows: their value is not in the loss).
+    let mut dout = std::mem::take(&mut w.dout);
+    zeros(&mut dout, 3 * n);
+    for i in 0..n {
+        let (ze, zp) = (w.out[i], w.out[n + i]);
+        loss.gan += softplus(-ze) + softplus(zp);
+        loss.expert_logit += ze;
+        loss.policy_logit += zp;
+        dout[i] = (sigmoid(ze) - one) * inv_n;
+        dout[n + i] = sigmoid(zp) * inv_n;
+    }
+    loss.gan *= inv_n;
+    loss.expert_logit *= inv_n;
+    loss.policy_logit *= inv_n;
+
+    // GP rows, unit backward: δ2 = w2 ⊙ (1 − h2²), q1 = δ2 W1ᵀ, δ1 = q1 ⊙ (1 − h1²), g = δ1 W0ᵀ.
+    let (h1g, h2g) = (&w.h1[2 * n * d1..], &w.h2[2 * n * d2..]);
+    let w2 = d.w(2);
+    zeros(&mut w.delta2, n * d2);
+    for i in 0..n {
+        for j in 0..d2 {
+            let h = h2g[i * d2 + j];
+            w.delta2[i * d2 + j] = w2[j] * (one - h * h);
+        }
+    }
+    zeros(&mut w.q1, n * d1);
+    gemm(
+        &mut w.q1,
+        linalg::n(&w.delta2, n, d2),
+        linalg::t(d.w(1), d1, d2),
+        false,
+    );
+    zeros(&mut w.delta1, n * d1);
+    for k in 0..n * d1 {
+        w.delta1[k] = w.q1[k] * (one - h1g[k] * h1g[k]);
+    }
+    zeros(&mut w.g, n * d0);
+    gemm(
+        &mut w.g,
+        linalg::n(&w.delta1, n, d1),
+        linalg::t(d.w(0), d0, d1),
+        false,
+    );
+    // ∂(λ·gp)/∂g_i = λ (2/n)(‖g_i‖ − 1) g_i / ‖g_i‖.
+    zeros(&mut w.gg, n * d0);
+    let lam = T::lit(gp_weight);
+    for i in 0..n {
+        let gi = &w.g[i * d0..(i + 1) * d0];
+        let norm = dot(gi, gi).sqrt();
+        let dev = norm - one;
+        loss.gp += dev * dev;
+        if norm > T::lit(0.0) {
+            let c = lam * T::lit(2.0) * inv_n * dev / norm;
+            for k in 0..d0 {
+                w.gg[i * d0 + k] = c * gi[k];
+            }
+        }
+    }
+    loss.gp *= inv_n;
+
+    grad.data.fill(T::lit(0.0));
+    // g = δ1 W0ᵀ: ∂W0 += Gᵀ δ1, ∂δ1 = G W0.
+    gemm(
+        grad.w_mut(0),
+        linalg::t(&w.gg, n, d0),
+        linalg::n(&w.delta1, n, d1),
+        true,
+    );
+    zeros(&mut w.d_delta1, n * d1);
+    gemm(
+        &mut w.d_delta1,
+        linalg::n(&w.gg, n, d0),
+        linalg::n(d.w(0), d0, d1),
+        false,
+    );
+    // δ1 = q1 ⊙ s1, s1 = 1 − h1²: ∂q1 = ∂δ1 ⊙ s1, ∂h1 = −2 h1 ⊙ ∂δ1 ⊙ q1.
+    zeros(&mut w.d_q1, n * d1);
+    zeros(&mut w.dh1, 3 * n * d1);
+    for k in 0..n * d1 {
+        let h = h1g[k];
+        w.d_q1[k] = w.d_delta1[k] * (one - h * h);
+        w.dh1[2 * n * d1 + k] = T::lit(-2.0) * h * w.d_delta1[k] * w.q1[k];
+    }
+    // q1 = δ2 W1ᵀ: ∂W1 += ∂q1ᵀ δ2, ∂δ2 = ∂q1 W1.
+    gemm(
+        grad.w_mut(1),
+        linalg::t(&w.d_q1, n, d1),
+        linalg::n(&w.delta2, n, d2),
+        true,
+    );
+    zeros(&mut w.d_delta2, n * d2);
+    gemm(
+        &mut w.d_delta2,
+        linalg::n(&w.d_q1, n, d1),
+        linalg::n(d.w(1), d1, d2),
+        false,
+    );
+    // δ2 = w2 ⊙ s2: ∂w2 += Σ_i ∂δ2 ⊙ s2, ∂h2 = −2 h2 ⊙ ∂δ2 ⊙ w2.
+    zeros(&mut w.dh2, 3 * n * d2);
+    {
+        let gw2 = grad.w_mut(2);
+        for i in 0..n {
+            for j in 0..d2 {
+                let h = h2g[i * d2 + j];
+                let dd = w.d_delta2[i * d2 + j];
+                gw2[j] += dd * (one - h * h);
+                w.dh2[(2 * n + i) * d2 + j] = T::lit(-2.0) * h * dd * w2[j];
+            }
+        }
+    }
+    // The ordinary backward over all 3n rows (dout is 0 on GP rows, ∂h is 0 elsewhere).
+    {
+        let gw2 = grad.w_mut(2);
+        for r in 0..3 * n {
+            for j in 0..d2 {
+                gw2[j] += w.h2[r * d2 + j] * dout[r];
+            }
+        }
+    }
+    grad.b_mut(2)[0] += dout.iter().fold(T::lit(0.0), |s, &x| s + x);
+    for r in 0..3 * n {
+        for j in 0..d2 {
+            let h = w.h2[r * d2 + j];
+            let k = r * d2 + j;
+            w.dh2[k] = (w.dh2[k] + dout[r] * w2[j]) * (one - h * h);
+        }
+    }
+    // w.dh2 now holds ∂z2.
+    col_sum_add(grad.b_mut(1), &w.dh2);
+    gemm(
+        grad.w_mut(1),
+        linalg::t(&w.h1, 3 * n, d1),
+        linalg::n(&w.dh2, 3 * n, d2),
+        true,
+    );
+    gemm(
+        &mut w.dh1,
+        linalg::n(&w.dh2, 3 * n, d2),
+        linalg::t(d.w(1), d1, d2),
+        true,
+    );
+    for k in 0..3 * n * d1 {
+        let h = w.h1[k];
+        w.dh1[k] *= one - h * h;
+    }
+    col_sum_add(grad.b_mut(0), &w.dh1);
+    gemm(
+        grad.w_mut(0),
+        linalg::t(&w.x, 3 * n, d0),
+        linalg::n(&w.dh1, 3 * n, d1),
+        true,
+    );
+    w.dout = dout;
+    loss
+}
+
+/// One ReLU critic's activations on a stack of rows.
+#[derive(Clone, Debug, Default)]
+pub struct QCache<T> {
+    pub h1: Vec<T>,
+    pub h2: Vec<T>,
+    pub out: Vec<T>,
+    pub dout: Vec<T>,
+    pub dz2: Vec<T>,
+    pub dz1: Vec<T>,
+}
+
+impl<T: Real> QCache<T> {
+    fn forward(&mut self, q: &Mlp<T>, x: &[T], n: usize) {
+        let [_, d1, d2, _] = q.dims;
+        zeros(&mut self.h1, n * d1);
+        zeros(&mut self.h2, n * d2);
+        zeros(&mut self.out, n);
+        zeros(&mut self.dout, n);
+        zeros(&mut self.dz2, n * d2);
+        zeros(&mut self.dz1, n * d1);
+        q.forward(x, n, &mut self.h1, &mut self.h2, &mut self.out);
+    }
+
+    /// `dx = ∂(Σ dout·Q)/∂x` (no parameter gradients), `[n, d0]`.
+    fn input_grad(&mut self, q: &Mlp<T>, n: usize, dx: &mut [T]) {
+        let [d0, d1, d2, _] = q.dims;
+        let w2 = q.w(2);
+        for i in 0..n {
+            for j in 0..d2 {
+                self.dz2[i * d2 + j] = self.dout[i] * w2[j];
+            }
+        }
+        relu_mask(&mut self.dz2, &self.h2);
+        gemm(
+            &mut self.dz1,
+            linalg::n(&self.dz2, n, d2),
+            linalg::t(q.w(1), d1, d2),
+            false,
+        );
+        relu_mask(&mut self.dz1, &self.h1);
+        gemm(
+            &mut dx[..n * d0],
+            linalg::n(&self.dz1, n, d1),
+            linalg::t(q.w(0), d0, d1),
+            false,
+        );
+    }
+}
+
+/// Buffers of the critic and actor steps (reused across updates).
+#[derive(Clone, Debug, Default)]
+pub struct SacWork<T> {
+    pub pi: Option<ActorCache<T>>,
+    pub x: Vec<T>,
+    pub q: [QCache<T>; 2],
+    pub logp: Vec<T>,
+    pub y: Vec<T>,
+    pub dx: Vec<T>,
+    pub qa: Vec<T>,
+    pub scratch: Vec<T>,
+}
+
+impl<T: Real> SacWork<T> {
+    /// The actor cache for `n` rows, taken out of `self` (put it back when done).
+    fn take_actor_cache(&mut self, n: usize, actor: &Actor<T>) -> ActorCache<T> {
+        let (s, h, a) = (actor.obs_dim(), actor.net.dims[1], actor.act_dim);
+        match self.pi.take() {
+            Some(c) if c.n == n && c.s.len() == n * s && c.h1.len() == n * h && c.a.len() == n * a => c,
+            _ => ActorCache::new(n, s, h, a),
+        }
+    }
+}
+
+/// `a ~ π(·|s)` with the given noise, and `log π(a|s)` per row into `logp`.
+fn sample_with_logp<T: Real>(
+    actor: &Actor<T>,
+    s: &[T],
+    eps: &[T],
+    cache: &mut ActorCache<T>,
+    logp: &mut Vec<T>,
+) {
+    let (n, a_dim) = (cache.n, actor.act_dim);
+    cache.s.copy_from_slice(&s[..n * actor.obs_dim()]);
+    cache.eps.copy_from_slice(&eps[..n * a_dim]);
+    cache.forward(actor);
+    let c = T::lit(0.5 * (2.0 * std::f64::consts::PI).ln());
+    zeros(logp, n);
+    for i in 0..n {
+        let mut lp = T::lit(0.0);
+        for j in 0..a_dim {
+            let k = i * a_dim + j;
+            let ls = cache.log_std[k];
+            let e = cache.eps[k];
+            let u = cache.out[i * 2 * a_dim + j] + ls.exp() * e;
+            lp += T::lit(-0.5) * e * e - ls - c - log1m_tanh2(u);
+        }
+        logp[i] = lp;
+    }
+}
+
+/// Critic loss values.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CriticLoss<T> {
+    /// `mean (Q₁ − y)² + mean (Q₂ − y)²`.
+    pub loss: T,
+    /// Mean reward and mean Q₁ on the batch.
+    pub reward: T,
+    pub q: T,
+}
+
+/// Step 3: `L_Q` and its gradient for both critics (into `grads`, overwritten). `s, a, s2`
+/// are the SAC batch, `r` its rewards, `eps` the noise of `a′ ~ π(·|s′)`.
+#[allow(clippy::too_many_arguments)]
+pub fn critic_loss_grad<T: Real>(
+    q: &[Mlp<T>; 2],
+    tgt_q: &[Mlp<T>; 2],
+    actor: &Actor<T>,
+    s: &[T],
+    a: &[T],
+    s2: &[T],
+    r: &[T],
+    eps: &[T],
+    gamma: f64,
+    alpha: T,
+    w: &mut SacWork<T>,
+    grads: &mut [Mlp<T>; 2],
+) -> CriticLoss<T> {
+    let n = r.len();
+    let (sd, ad) = (actor.obs_dim(), actor.act_dim);
+    let d0 = sd + ad;
+    let mut logp = std::mem::take(&mut w.logp);
+    let mut cache = w.take_actor_cache(n, actor);
+    sample_with_logp(actor, s2, eps, &mut cache, &mut logp);
+    zeros(&mut w.x, n * d0);
+    concat_rows(&mut w.x, s2, &cache.a, n, sd, ad);
+    w.q[0].forward(&tgt_q[0], &w.x, n);
+    w.q[1].forward(&tgt_q[1], &w.x, n);
+    zeros(&mut w.y, n);
+    let g = T::lit(gamma);
+    for i in 0..n {
+        let v = w.q[0].out[i].min(w.q[1].out[i]) - alpha * logp[i];
+        w.y[i] = r[i] + g * v;
+    }
+    w.logp = logp;
+    w.pi = Some(cache);
+    concat_rows(&mut w.x, s, a, n, sd, ad);
+    let inv_n = T::lit(1.0 / n as f64);
+    let mut out = CriticLoss::default();
+    for i in 0..n {
+        out.reward += r[i];
+    }
+    out.reward *= inv_n;
+    for k in 0..2 {
+        let c = &mut w.q[k];
+        c.forward(&q[k], &w.x, n);
+        for i in 0..n {
+            let diff = c.out[i] - w.y[i];
+            out.loss += diff * diff * inv_n;
+            c.dout[i] = T::lit(2.0) * diff * inv_n;
+            if k == 0 {
+                out.q += c.out[i] * inv_n;
+            }
+        }
+        grads[k].data.fill(T::lit(0.0));
+        mlp_backward(
+            &q[k],
+            &mut grads[k],
+            n,
+            &w.x,
+            &c.h1,
+            &c.h2,
+            &c.dout,
+            &mut c.dz2,
+            &mut c.dz1,
+        );
+    }
+    out
+}
+
+/// Actor and temperature loss values.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ActorLoss<T> {
+    /// `L_π` (orthogonal regulariser included).
+    pub loss: T,
+    pub orth_reg: T,
+    /// `L_α`; it is also its own gradient in `log α`.
+    pub alpha_loss: T,
+    /// Masked mean of `−log π(a|s)`.
+    pub entropy: T,
+}
+
+/// Step 4: `L_π`, its gradient (into `grad`, overwritten) and `L_α`. `eps` is the noise of
+/// `a ~ π(·|s)`; the last column of `s` is the absorbing indicator.
+#[allow(clippy::too_many_arguments)]
+pub fn actor_loss_grad<T: Real>(
+    actor: &Actor<T>,
+    q: &[Mlp<T>; 2],
+    s: &[T],
+    eps: &[T],
+    alpha: T,
+    target_entropy: f64,
+    orth_weight: f64,
+    w: &mut SacWork<T>,
+    grad: &mut Mlp<T>,
+) -> ActorLoss<T> {
+    let (sd, ad) = (actor.obs_dim(), actor.act_dim);
+    let n = s.len() / sd;
+    let d0 = sd + ad;
+    let one = T::lit(1.0);
+    let mut logp = std::mem::take(&mut w.logp);
+    let mut cache = w.take_actor_cache(n, actor);
+    sample_with_logp(actor, s, eps, &mut cache, &mut logp);
+    zeros(&mut w.x, n * d0);
+    concat_rows(&mut w.x, s, &cache.a, n, sd, ad);
+    w.q[0].forward(&q[0], &w.x, n);
+    w.q[1].forward(&q[1], &w.x, n);
+    let mask: Vec<T> = (0..n)
+        .map(|i| {
+            if s[i * sd + sd - 1] == T::lit(0.0) {
+                one
+            } else {
+                T::lit(0.0)
+            }
+        })
+        .collect();
+    let denom = mask.iter().fold(T::lit(0.0), |acc, &m| acc + m) + T::lit(MASK_EPS);
+    let mut out = ActorLoss::default();
+    // Row weights w_i = m_i / (Σ m + ε).
+    for i in 0..n {
+        let (q1, q2) = (w.q[0].out[i], w.q[1].out[i]);
+        let wi = mask[i] / denom;
+        out.loss += wi * (alpha * logp[i] - q1.min(q2));
+        out.alpha_loss += wi * alpha * (-logp[i] - T::lit(target_entropy));
+        out.entropy += wi * -logp[i];
+        // ∂ min/∂Q_k per row (the row weight is applied below).
+        let first = q1 <= q2;
+        w.q[0].dout[i] = if first { one } else { T::lit(0.0) };
+        w.q[1].dout[i] = if first { T::lit(0.0) } else { one };
+    }
+    zeros(&mut w.qa, n * ad);
+    zeros(&mut w.dx, n * d0);
+    for k in 0..2 {
+        let mut dx = std::mem::take(&mut w.dx);
+        w.q[k].input_grad(&q[k], n, &mut dx);
+        for i in 0..n {
+            for j in 0..ad {
+                w.qa[i * ad + j] += dx[i * d0 + sd + j];
+            }
+        }
+        w.dx = dx;
+    }
+    // ∂L/∂μ = w(2αa − q_a(1 − a²)); ∂L/∂log σ = w(α(2aσε − 1) − q_a(1 − a²)σε).
+    let half_range = T::lit(0.5 * (actor.log_std_max - actor.log_std_min));
+    for i in 0..n {
+        let wi = mask[i] / denom;
+        for j in 0..ad {
+            let k = i * ad + j;
+            let a = cache.a[k];
+            let se = cache.log_std[k].exp() * cache.eps[k];
+            let qa = w.qa[k] * (one - a * a);
+            let dmu = wi * (T::lit(2.0) * alpha * a - qa);
+            let dls = wi * (alpha * (T::lit(2.0) * a * se - one) - qa * se);
+            let tr = cache.out[i * 2 * ad + ad + j].tanh();
+            cache.dout[i * 2 * ad + j] = dmu;
+            cache.dout[i * 2 * ad + ad + j] = dls * half_range * (one - tr * tr);
+        }
+    }
+    grad.data.fill(T::lit(0.0));
+    cache.backward_trunk(actor, grad);
+    out.orth_reg = orth_reg(&actor.net, grad, T::lit(orth_weight), &mut w.scratch);
+    out.loss += T::lit(orth_weight) * out.orth_reg;
+    w.pi = Some(cache);
+    w.logp = logp;
+    out
+}
+
+/// What one DAC update reports (means over the batch; unweighted terms).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DacStats {
+    pub disc_loss: f32,
+    pub disc_gp: f32,
+    pub disc_expert_logit: f32,
+    pub disc_policy_logit: f32,
+    pub critic_loss: f32,
+    pub q_mean: f32,
+    pub reward_mean: f32,
+    pub alpha: f32,
+    pub alpha_loss: f32,
+    pub entropy: f32,
+    /// `L_π` when the actor stepped in this update (`actor_update_freq`), else `None`.
+    pub pi_loss: Option<f32>,
+    pub orth_reg: f32,
+}
+
+impl DacStats {
+    /// Names in [`DacStats::values`] order (the trainer's `losses.csv` columns).
+    pub const NAMES: [&'static str; 10] = [
+        "disc_loss",
+        "disc_gp",
+        "disc_expert_logit",
+        "disc_policy_logit",
+        "critic_loss",
+        "q_mean",
+        "reward_mean",
+        "alpha",
+        "alpha_loss",
+        "entropy",
+    ];
+
+    pub fn values(&self) -> [f32; 10] {
+        [
+            self.disc_loss,
+            self.disc_gp,
+            self.disc_expert_logit,
+            self.disc_policy_logit,
+            self.critic_loss,
+            self.q_mean,
+            self.reward_mean,
+            self.alpha,
+            self.alpha_loss,
+            self.entropy,
+        ]
+    }
+}
+
+/// DAC's networks and optimisers beside the learner's actor (which DAC shares with the
+/// other algorithms, so evaluation, policy files and `action-error` need nothing new).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DacState {
+    pub disc: Mlp<f32>,
+    pub q: [Mlp<f32>; 2],
+    pub tgt_q: [Mlp<f32>; 2],
+    pub log_alpha: f32,
+    /// Critic steps taken (the actor steps every `actor_update_freq` of them).
+    pub critic_steps: u64,
+    /// `L_π` of the last actor step (reported between actor steps).
+    pub last_pi_loss: f32,
+    disc_opt: Adam,
+    q_opt: [Adam; 2],
+    alpha_opt: Adam,
+}
+
+/// Work buffers of the DAC update (not state; rebuilt after deserialising).
+#[derive(Clone, Debug, Default)]
+pub struct DacWork {
+    disc: DiscWork<f32>,
+    sac: SacWork<f32>,
+    g_disc: Option<Mlp<f32>>,
+    g_q: Option<[Mlp<f32>; 2]>,
+    g_pi: Option<Mlp<f32>>,
+    x_expert: Vec<f32>,
+    x_policy: Vec<f32>,
+    u: Vec<f32>,
+    eps_next: Vec<f32>,
+    eps: Vec<f32>,
+    reward: Vec<f32>,
+    backup: Option<Box<DacState>>,
+}
+
+/// The borrowed learner state one DAC update needs.
+pub struct DacCtx<'a> {
+    pub params: &'a DacParams,
+    pub gamma: f64,
+    pub tau: f64,
+    pub orth_weight: f64,
+    pub actor: &'a mut Actor<f32>,
+    pub actor_opt: &'a mut Adam,
+    pub rng: &'a mut Pcg64,
+    pub step: u64,
+}
+
+/// The scalar part of [`DacCtx`].
+struct Knobs<'a> {
+    params: &'a DacParams,
+    gamma: f64,
+    tau: f64,
+    orth_weight: f64,
+    step: u64,
+}
+
+/// One DAC batch: the discriminator's expert and policy rows, and the SAC rows.
+#[derive(Clone, Copy, Debug)]
+pub struct DacBatch<'a> {
+    pub expert_s: &'a [f32],
+    pub expert_a: &'a [f32],
+    pub policy_s: &'a [f32],
+    pub policy_a: &'a [f32],
+    pub sac_s: &'a [f32],
+    pub sac_a: &'a [f32],
+    pub sac_s2: &'a [f32],
+}
+
+impl DacState {
+    /// Critics orthogonal (ReLU `[S+A] → H → H → 1`, as twin_sac), the discriminator Glorot
+    /// (tanh `[S+A] → H_D → H_D → 1`, as RatioGANGP), targets = copies.
+    pub fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        hp: &HyperParams,
+        p: &DacParams,
+        rng: &mut Pcg64,
+    ) -> Self {
+        let (d0, h) = (obs_dim + act_dim, hp.hidden);
+        let disc = glorot_mlp([d0, p.disc_hidden, p.disc_hidden, 1], rng);
+        let q: [Mlp<f32>; 2] =
+            std::array::from_fn(|_| Mlp::orthogonal([d0, h, h, 1], true, &mut *rng));
+        let adam = |n: usize, lr: f64| Adam::new(n, lr, hp.adam_beta1, hp.adam_beta2, hp.adam_eps);
+        DacState {
+            disc_opt: adam(disc.data.len(), p.disc_lr),
+            q_opt: std::array::from_fn(|k| adam(q[k].data.len(), p.critic_lr)),
+            alpha_opt: adam(1, p.alpha_lr),
+            log_alpha: p.alpha_init.ln() as f32,
+            critic_steps: 0,
+            last_pi_loss: 0.0,
+            tgt_q: q.clone(),
+            q,
+            disc,
+        }
+    }
+
+    pub fn alpha(&self) -> f32 {
+        self.log_alpha.exp()
+    }
+
+    /// Copies every value into `dst` without allocating (same shapes).
+    fn copy_into(&self, dst: &mut DacState) {
+        fn adam(src: &Adam, dst: &mut Adam) {
+            dst.t = src.t;
+            dst.m.copy_from_slice(&src.m);
+            dst.v.copy_from_slice(&src.v);
+        }
+        dst.disc.data.copy_from_slice(&self.disc.data);
+        adam(&self.disc_opt, &mut dst.disc_opt);
+        for k in 0..2 {
+            dst.q[k].data.copy_from_slice(&self.q[k].data);
+            dst.tgt_q[k].data.copy_from_slice(&self.tgt_q[k].data);
+            adam(&self.q_opt[k], &mut dst.q_opt[k]);
+        }
+        adam(&self.alpha_opt, &mut dst.alpha_opt);
+        dst.log_alpha = self.log_alpha;
+        dst.critic_steps = self.critic_steps;
+        dst.last_pi_loss = self.last_pi_loss;
+    }
+
+    /// The discriminator's logit `D(s, a)` (the reward the critics see), one per row.
+    pub fn reward(&self, s: &[f32], a: &[f32], act_dim: usize) -> Vec<f32> {
+        let mut w = DiscWork::default();
+        let mut out = Vec::new();
+        self.reward_into(s, a, act_dim, &mut w, &mut out);
+        out
+    }
+
+    fn reward_into(
+        &self,
+        s: &[f32],
+        a: &[f32],
+        ad: usize,
+        w: &mut DiscWork<f32>,
+        out: &mut Vec<f32>,
+    ) {
+        let d0 = self.disc.dims[0];
+        let n = a.len() / ad;
+        zeros(&mut w.x, n * d0);
+        concat_rows(&mut w.x, s, a, n, d0 - ad, ad);
+        disc_forward(&self.disc, &w.x, n, &mut w.h1, &mut w.h2, out);
+    }
+
+    /// Steps 1–5 (module docs). On `Err` nothing of DAC, the actor or its optimiser has
+    /// changed, except for a non-finite parameter found after the steps.
+    pub fn update(
+        &mut self,
+        ctx: DacCtx<'_>,
+        batch: &DacBatch<'_>,
+        work: &mut DacWork,
+    ) -> Result<DacStats, CoreError> {
+        let DacCtx {
+            params,
+            gamma,
+            tau,
+            orth_weight,
+            actor,
+            actor_opt,
+            rng,
+            step,
+        } = ctx;
+        let knobs = Knobs {
+            params,
+            gamma,
+            tau,
+            orth_weight,
+            step,
+        };
+        let (sd, ad) = (actor.obs_dim(), actor.act_dim);
+        let d0 = sd + ad;
+        let n = batch.expert_a.len() / ad;
+        let m = batch.sac_a.len() / ad;
+        // Noise, in a fixed order: the GP's u, then ε of a′ ~ π(s′), then ε of a ~ π(s).
+        work.u.resize(n, 0.0);
+        for x in &mut work.u {
+            *x = rng.random::<f32>();
+        }
+        for buf in [&mut work.eps_next, &mut work.eps] {
+            buf.resize(m * ad, 0.0);
+            for x in buf.iter_mut() {
+                *x = rng.sample(StandardNormal);
+            }
+        }
+        match work.backup.as_deref_mut() {
+            Some(b) if b.disc.dims == self.disc.dims && b.q[0].dims == self.q[0].dims => {
+                self.copy_into(b)
+            }
+            _ => work.backup = Some(Box::new(self.clone())),
+        }
+        let result = self.steps(actor, actor_opt, &knobs, batch, work, (n, sd, ad, d0));
+        if result.is_err()
+            && let Some(b) = work.backup.as_deref()
+        {
+            b.copy_into(self);
+        }
+        let stats = result?;
+        check_finite(&actor.net.data, step, "parameter pi")?;
+        check_finite(&self.disc.data, step, "parameter disc")?;
+        check_finite(&self.q[0].data, step, "parameter q1")?;
+        check_finite(&self.q[1].data, step, "parameter q2")?;
+        Ok(stats)
+    }
+
+    fn steps(
+        &mut self,
+        actor: &mut Actor<f32>,
+        actor_opt: &mut Adam,
+        ctx: &Knobs<'_>,
+        batch: &DacBatch<'_>,
+        work: &mut DacWork,
+        (n, sd, ad, d0): (usize, usize, usize, usize),
+    ) -> Result<DacStats, CoreError> {
+        let (p, step) = (ctx.params, ctx.step);
+        let mut stats = DacStats::default();
+        // 1. Discriminator.
+        work.x_expert.resize(n * d0, 0.0);
+        work.x_policy.resize(n * d0, 0.0);
+        concat_rows(&mut work.x_expert, batch.expert_s, batch.expert_a, n, sd, ad);
+        concat_rows(&mut work.x_policy, batch.policy_s, batch.policy_a, n, sd, ad);
+        let g_disc = work
+            .g_disc
+            .get_or_insert_with(|| Mlp::zeros(self.disc.dims, true));
+        let dl = disc_loss_grad(
+            &self.disc,
+            &work.x_expert,
+            &work.x_policy,
+            &work.u,
+            p.disc_gp_weight,
+            &mut work.disc,
+            g_disc,
+        );
+        stats.disc_loss = dl.gan;
+        stats.disc_gp = dl.gp;
+        stats.disc_expert_logit = dl.expert_logit;
+        stats.disc_policy_logit = dl.policy_logit;
+        check_value(dl.gan, step, "loss term disc_loss")?;
+        check_value(dl.gp, step, "loss term disc_gp")?;
+        check_finite(&g_disc.data, step, "gradient of disc_loss wrt disc")?;
+        self.disc_opt.step(&mut self.disc.data, &g_disc.data);
+
+        // 2. Rewards from the updated discriminator.
+        self.reward_into(
+            batch.sac_s,
+            batch.sac_a,
+            ad,
+            &mut work.disc,
+            &mut work.reward,
+        );
+
+        // 3. Critics.
+        let alpha = self.alpha();
+        let g_q = work.g_q.get_or_insert_with(|| {
+            [
+                Mlp::zeros(self.q[0].dims, true),
+                Mlp::zeros(self.q[1].dims, true),
+            ]
+        });
+        let cl = critic_loss_grad(
+            &self.q,
+            &self.tgt_q,
+            actor,
+            batch.sac_s,
+            batch.sac_a,
+            batch.sac_s2,
+            &work.reward,
+            &work.eps_next,
+            ctx.gamma,
+            alpha,
+            &mut work.sac,
+            g_q,
+        );
+        stats.critic_loss = cl.loss;
+        stats.q_mean = cl.q;
+        stats.reward_mean = cl.reward;
+        stats.alpha = alpha;
+        check_value(cl.loss, step, "loss term critic_loss")?;
+        for k in 0..2 {
+            check_finite(&g_q[k].data, step, "gradient of critic_loss wrt q")?;
+        }
+        for k in 0..2 {
+            self.q_opt[k].step(&mut self.q[k].data, &g_q[k].data);
+        }
+        self.critic_steps += 1;
+
+        // 4. Actor and temperature, every `actor_update_freq` critic steps.
+        if self.critic_steps.is_multiple_of(p.actor_update_freq as u64) {
+            let target_entropy = p.target_entropy.unwrap_or(-(ad as f64));
+            let g_pi = work
+                .g_pi
+                .get_or_insert_with(|| Mlp::zeros(actor.net.dims, true));
+            let al = actor_loss_grad(
+                actor,
+                &self.q,
+                batch.sac_s,
+                &work.eps,
+                alpha,
+                target_entropy,
+                ctx.orth_weight,
+                &mut work.sac,
+                g_pi,
+            );
+            stats.alpha_loss = al.alpha_loss;
+            stats.entropy = al.entropy;
+            check_value(al.loss, step, "loss term pi_loss")?;
+            check_value(al.alpha_loss, step, "loss term alpha_loss")?;
+            check_finite(&g_pi.data, step, "gradient of pi_loss wrt pi")?;
+            actor_opt.step(&mut actor.net.data, &g_pi.data);
+            if p.learn_alpha {
+                let mut la = [self.log_alpha];
+                self.alpha_opt.step(&mut la, &[al.alpha_loss]);
+                self.log_alpha = la[0];
+            }
+            // 5. Target critics (with the actor, as twin_sac).
+            for k in 0..2 {
+                polyak(&mut self.tgt_q[k].data, &self.q[k].data, ctx.tau);
+            }
+            stats.alpha = self.alpha();
+            stats.pi_loss = Some(al.loss);
+            stats.orth_reg = al.orth_reg;
+            self.last_pi_loss = al.loss;
+        }
+        Ok(stats)
+    }
+}
+
+fn check_value(v: f32, step: u64, what: &str) -> Result<(), CoreError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(CoreError::NonFinite {
+            step,
+            what: what.to_string(),
+        })
+    }
+}
+
+fn check_finite(x: &[f32], step: u64, what: &str) -> Result<(), CoreError> {
+    match x.iter().position(|v| !v.is_finite()) {
+        Some(i) => Err(CoreError::NonFinite {
+            step,
+            what: format!("{what} (index {i})"),
+        }),
+        None => Ok(()),
+    }
+}
