@@ -50,3 +50,9 @@ fn sparsedice_learns_point() {
     let r = returns("sparsedice");
     assert!(best(&r) > 10.0 && best(&r) > r[0] + 10.0, "{r:?}");
 }
+
+#[test]
+fn dac_learns_point() {
+    let r = returns("dac");
+    assert!(best(&r) > 30.0, "{r:?}");
+}

@@ -147,6 +147,11 @@ fn resume_matches(algo: &str) {
     let want: Vec<&str> = match algo {
         "bc" => vec!["pi_loss", "orth_reg", "bc_loss"],
         "valuedice" => dice.to_vec(),
+        "dac" => [
+            &["nu_loss", "pi_loss", "orth_reg"][..],
+            &sparsedice_core::DacStats::NAMES[..],
+        ]
+        .concat(),
         _ => [dice, &["expert_mean", "bellman", "bc"]].concat(),
     };
     assert_eq!(filled, want, "{algo}: filled losses.csv columns");
@@ -163,6 +168,11 @@ fn resume_matches(algo: &str) {
 #[test]
 fn resume_is_bit_exact_sparsedice() {
     resume_matches("sparsedice");
+}
+
+#[test]
+fn resume_is_bit_exact_dac() {
+    resume_matches("dac");
 }
 
 #[test]
@@ -495,4 +505,28 @@ fn policy_snapshots_every_policy_interval() {
         e.contains("policy_interval") && e.contains("eval_interval (100)"),
         "{e}"
     );
+}
+
+#[test]
+fn every_shipped_config_loads_and_validates() {
+    let dir = sparsedice_tests::repo_root().join("configs");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "yaml") {
+            let cfg = Config::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            let stem = path.file_stem().unwrap().to_string_lossy().into_owned();
+            // `<env>-<algo>[-variant].yaml` names its algorithm.
+            if let Some(algo) = stem.split('-').nth(1) {
+                assert_eq!(
+                    trainer::config::algo_name(cfg.algo),
+                    algo,
+                    "{}",
+                    path.display()
+                );
+            }
+            n += 1;
+        }
+    }
+    assert!(n >= 17, "only {n} configs found in {}", dir.display());
 }

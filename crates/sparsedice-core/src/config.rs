@@ -320,6 +320,12 @@ impl HyperParams {
                 why: format!("DAC options are only for algo dac, not {}", algo.name()),
             });
         }
+        if algo == Algo::Dac && self.threads != 1 {
+            return Err(CoreError::Config {
+                field: "threads",
+                why: format!("the DAC update runs on one thread, got {}", self.threads),
+            });
+        }
         Ok(())
     }
 

@@ -536,10 +536,45 @@ mod tests {
             ("sampler: {kind: periodic, t: 0}", "sampler.t"),
             ("num_trajectories: 0", "num_trajectories"),
             ("action_noise: -1", "action_noise"),
+            ("updates_per_step: 0", "updates_per_step"),
+            ("learner: {weights: {bc: -1}}", "term 6 weight must be finite and ≥ 0"),
+            ("learner: {gp_weight: -10}", "gp_weight"),
+            (
+                "algo: sparsedice\nlearner: {dac: {critic_lr: 1e-3}}",
+                "DAC options are only for algo dac, not sparsedice",
+            ),
+            (
+                "algo: dac\nlearner: {dac: {actor_update_freq: 0}}",
+                "dac.actor_update_freq",
+            ),
+            ("algo: dac\nlearner: {dac: {alpha_init: 0}}", "dac.alpha_init"),
+            ("algo: dac\nlearner: {threads: 2}", "the DAC update runs on one thread"),
+            ("algo: dac\nlearner: {dac: {disc_lr: -1}}", "dac.disc_lr"),
         ] {
             let e = Config::from_yaml(yaml, "t").unwrap_err().to_string();
             assert!(e.contains(key), "{yaml}: {e}");
         }
+    }
+
+    #[test]
+    fn dac_options_parse_and_exploration_resolves() {
+        let c = Config::from_yaml(
+            "algo: dac\nlearner: {dac: {critic_lr: 3e-4, target_entropy: -1.5}}\n",
+            "t",
+        )
+        .unwrap();
+        let d = c.learner.dac_params();
+        assert_eq!((d.critic_lr, d.target_entropy), (3e-4, Some(-1.5)));
+        assert_eq!(d.disc_lr, 1e-3, "unset keys keep their defaults");
+        assert_eq!(c.exploration.resolve(c.algo), Exploration::Sample);
+        assert_eq!(
+            Exploration::Auto.resolve(Algo::ValueDice),
+            Exploration::ModeNoise
+        );
+        let e = Config::from_yaml("algo: dac\nlearner: {dac: {critic_rate: 1}}\n", "t")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("critic_rate"), "{e}");
     }
 
     #[test]

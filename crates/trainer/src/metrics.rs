@@ -255,6 +255,7 @@ mod tests {
         // Every name the learner reports has a column, and no column is unknown to it.
         let stats = sparsedice_core::UpdateStats {
             sd: [Some(0.0); 7],
+            dac: Some(Default::default()),
             ..Default::default()
         };
         let mut names: Vec<&str> = stats.named().iter().map(|(n, _)| *n).collect();
