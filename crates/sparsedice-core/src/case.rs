@@ -331,6 +331,15 @@ pub fn term_coefs(plan: &Plan, gp_weight: f64, orth_weight: f64) -> Vec<(String,
             v.push((format!("grad_pi/{}", SD_TERM_NAMES[k]), c));
         }
     }
+    if plan.state_slope != 0.0 {
+        v.push((
+            "grad_nu/state_slope".into(),
+            Coefs {
+                nu_ss: 1.0,
+                ..one()
+            },
+        ));
+    }
     let tot = Coefs::losses(plan, gp_weight, orth_weight);
     v.push(("grad_nu/total".into(), tot));
     v.push(("grad_pi/total".into(), tot));

@@ -244,6 +244,10 @@ pub struct HyperParams {
     pub nu_sigmoid: Option<bool>,
     /// With the sigmoid: penalise the slope of ν's output or of its logit.
     pub gp_on: GpOn,
+    /// ValueDICE/SparseDice: weight of `mean ‖∂ν/∂s‖²` (ν's slope in the state alone, same
+    /// `c` as the GP) at the GP's interpolates of expert and replay pairs (0 = off). Consecutive
+    /// states are close, so a flat-in-s ν cannot mark which states are examples.
+    pub state_slope_weight: f64,
     pub weights: SparseDiceWeights,
     pub contrast_actions: ContrastActions,
     pub batch_norm: BatchNorm,
@@ -279,6 +283,7 @@ impl Default for HyperParams {
             tau: 0.005,
             nu_sigmoid: None,
             gp_on: GpOn::Output,
+            state_slope_weight: 0.0,
             weights: SparseDiceWeights::default(),
             contrast_actions: ContrastActions::Expert,
             batch_norm: BatchNorm::None,
@@ -320,6 +325,12 @@ impl HyperParams {
                 why: format!("DAC options are only for algo dac, not {}", algo.name()),
             });
         }
+        if self.state_slope_weight != 0.0 && !matches!(algo, Algo::ValueDice | Algo::SparseDice) {
+            return Err(CoreError::Config {
+                field: "state_slope_weight",
+                why: format!("is for valuedice and sparsedice, not {}", algo.name()),
+            });
+        }
         if algo == Algo::Dac && self.threads != 1 {
             return Err(CoreError::Config {
                 field: "threads",
@@ -335,6 +346,7 @@ impl HyperParams {
             d.validate()?;
         }
         let finite = [
+            ("state_slope_weight", self.state_slope_weight),
             ("gamma", self.gamma),
             ("alpha", self.alpha),
             ("gp_weight", self.gp_weight),
@@ -360,6 +372,7 @@ impl HyperParams {
             }
         }
         for (f, v) in [
+            ("state_slope_weight", self.state_slope_weight),
             ("gp_weight", self.gp_weight),
             ("orth_weight", self.orth_weight),
             ("nu_lr", self.nu_lr),

@@ -22,6 +22,7 @@ pub struct Engine<T> {
     gv: Vec<T>,
     gtv: Vec<T>,
     gnorm: Vec<T>,
+    gss: Vec<T>,
     gbc: Vec<T>,
     gsi: Vec<T>,
     pub globals: Globals<T>,
@@ -75,6 +76,7 @@ impl<T: Real> Engine<T> {
             gv: vec![z; plan.nu.count * batch],
             gtv: vec![z; plan.tgt.count * batch],
             gnorm: vec![z; 2 * batch],
+            gss: vec![z; 2 * batch],
             gbc: vec![z; batch * plan.act],
             gsi: vec![z; batch * plan.act],
             plan,
@@ -129,6 +131,8 @@ impl<T: Real> Engine<T> {
             for half in 0..2 {
                 self.gnorm[half * bt + r0..half * bt + r0 + b]
                     .copy_from_slice(&sh.gp_norm[half * b..(half + 1) * b]);
+                self.gss[half * bt + r0..half * bt + r0 + b]
+                    .copy_from_slice(&sh.ss_sq[half * b..(half + 1) * b]);
             }
             if let Some(x) = sh.act_of(&self.plan, Sample::Bc) {
                 self.gbc[r0 * a..(r0 + b) * a].copy_from_slice(x);
@@ -169,6 +173,10 @@ impl<T: Real> Engine<T> {
             dice_linear: dice.linear.to_f64(),
             dice_loss: (dice.nonlinear - dice.linear).to_f64(),
             grad_penalty: gp.to_f64(),
+            state_slope: (p.state_slope != 0.0).then(|| {
+                let sum = self.gss.iter().fold(T::lit(0.0), |acc, &x| acc + x);
+                (sum / T::lit(self.gss.len() as f64)).to_f64()
+            }),
             ..Terms::default()
         };
         let tg = |k: Option<usize>| k.map(|k| &self.gtv[k * self.batch..(k + 1) * self.batch]);
@@ -245,6 +253,7 @@ impl<T: Real> Engine<T> {
         terms.nu_loss = co.nu_nonlinear * terms.dice_nonlinear
             + co.nu_linear * terms.dice_linear
             + co.nu_gp * terms.grad_penalty
+            + co.nu_ss * terms.state_slope.unwrap_or(0.0)
             + (0..5).map(|k| co.nu_sd[k] * sd(k)).sum::<f64>();
         terms.pi_loss = co.pi_nonlinear * terms.dice_nonlinear
             + co.pi_linear * terms.dice_linear

@@ -48,6 +48,8 @@ pub struct UpdateStats {
     pub dice_linear: f32,
     pub dice_loss: f32,
     pub grad_penalty: f32,
+    /// `mean ‖∂ν/∂s‖²` when `state_slope_weight` ≠ 0.
+    pub state_slope: Option<f32>,
     pub orth_reg: f32,
     /// SparseDice terms 1..7 (see [`crate::SD_TERM_NAMES`]).
     pub sd: [Option<f32>; 7],
@@ -73,6 +75,9 @@ impl UpdateStats {
             if let Some(x) = x {
                 v.push((SD_TERM_NAMES[k], *x));
             }
+        }
+        if let Some(x) = self.state_slope {
+            v.push(("state_slope", x));
         }
         if let Some(d) = &self.dac {
             v.extend(DacStats::NAMES.into_iter().zip(d.values()));
@@ -634,6 +639,7 @@ fn stats_of(t: &Terms) -> UpdateStats {
         dice_linear: t.dice_linear as f32,
         dice_loss: t.dice_loss as f32,
         grad_penalty: t.grad_penalty as f32,
+        state_slope: t.state_slope.map(|x| x as f32),
         orth_reg: t.orth_reg as f32,
         sd: t.sd.map(|x| x.map(|v| v as f32)),
         bc_loss: 0.0,
@@ -646,6 +652,7 @@ fn check_terms(t: &Terms, step: u64) -> Result<(), CoreError> {
         ("dice_nonlinear", t.dice_nonlinear),
         ("dice_linear", t.dice_linear),
         ("grad_penalty", t.grad_penalty),
+        ("state_slope", t.state_slope.unwrap_or(0.0)),
     ];
     let sd =
         t.sd.iter()

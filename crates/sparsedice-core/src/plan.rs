@@ -105,6 +105,8 @@ pub struct Plan {
     pub gp_eps: f64,
     /// ν carries an output bias (only the folded network of `BatchNorm::Output`).
     pub nu_out_bias: bool,
+    /// Weight of the state-slope penalty `mean ‖∂ν/∂s‖²` on the GP rows (0 = off).
+    pub state_slope: f64,
     /// SparseDice weights 1..7 (a term is on iff its weight ≠ 0).
     pub w: [f64; 7],
     /// The owner sample of each current-actor block (it supplies the block's noise).
@@ -193,6 +195,7 @@ impl Plan {
             alpha,
             gp_eps: f32::EPSILON as f64,
             nu_out_bias: false,
+            state_slope: 0.0,
             w,
             pi_blocks,
             block_of,
@@ -220,6 +223,9 @@ impl Plan {
         );
         p.nu_out_bias = hp.batch_norm == crate::config::BatchNorm::Output;
         p.gp_logit = p.sigmoid && hp.gp_on == crate::config::GpOn::Logit;
+        if matches!(algo, Algo::ValueDice | Algo::SparseDice) {
+            p.state_slope = hp.state_slope_weight;
+        }
         p
     }
 
@@ -239,6 +245,8 @@ pub struct Coefs {
     pub nu_nonlinear: f64,
     pub nu_linear: f64,
     pub nu_gp: f64,
+    /// The state-slope penalty in ν's loss.
+    pub nu_ss: f64,
     /// SparseDice terms 1..5 in ν's loss.
     pub nu_sd: [f64; 5],
     pub pi_nonlinear: f64,
@@ -251,7 +259,7 @@ pub struct Coefs {
 }
 
 impl Coefs {
-    /// `ν_loss = dice_loss + gp·GP + Σ_{k≤5} w_k T_k`,
+    /// `ν_loss = dice_loss + gp·GP + ss·SS + Σ_{k≤5} w_k T_k`,
     /// `π_loss = −dice_loss + orth·R + w_3 T_3 + w_6 T_6 + w_7 T_7`
     /// with `dice_loss = nonlinear − linear`.
     pub fn losses(plan: &Plan, gp_weight: f64, orth_weight: f64) -> Self {
@@ -260,6 +268,7 @@ impl Coefs {
             nu_nonlinear: 1.0,
             nu_linear: -1.0,
             nu_gp: gp_weight,
+            nu_ss: plan.state_slope,
             nu_sd: [w[0], w[1], w[2], w[3], w[4]],
             pi_nonlinear: -1.0,
             pi_linear: 1.0,
@@ -286,6 +295,8 @@ pub struct Terms {
     pub dice_linear: f64,
     pub dice_loss: f64,
     pub grad_penalty: f64,
+    /// `mean ‖∂ν/∂s‖²` over the GP rows (`None`: off).
+    pub state_slope: Option<f64>,
     pub orth_reg: f64,
     /// SparseDice terms 1..7.
     pub sd: [Option<f64>; 7],

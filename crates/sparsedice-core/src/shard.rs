@@ -104,6 +104,8 @@ pub struct Shard<T> {
     /// ∂f/∂X of the GP rows, `[2b, D]`, and their norms `‖c q + ε‖`.
     pub gq_unit: Vec<T>,
     pub gp_norm: Vec<T>,
+    /// `‖c q[:S]‖²` per GP row (the state-slope penalty's summands).
+    pub ss_sq: Vec<T>,
     // target ν stack
     pub tx: Vec<T>,
     pub th1: Vec<T>,
@@ -146,6 +148,7 @@ impl<T: Real> Shard<T> {
             ga: vec![z; n * a],
             gq_unit: vec![z; 2 * b * d],
             gp_norm: vec![z; 2 * b],
+            ss_sq: vec![z; 2 * b],
             tx: vec![z; nt * d],
             th1: vec![z; nt * h],
             th2: vec![z; nt * h],
@@ -319,6 +322,14 @@ impl<T: Real> Shard<T> {
                 self.c[gp0 + i],
                 plan.gp_eps,
             );
+        }
+        if plan.state_slope != 0.0 {
+            for i in 0..2 * b {
+                let c = self.c[gp0 + i];
+                self.ss_sq[i] = self.gq_unit[i * d..i * d + s]
+                    .iter()
+                    .fold(zero, |acc, &x| acc + c * x * c * x);
+            }
         }
         self.prof.lap(3, &mut clock);
         // 5. target ν (forward only)
@@ -514,19 +525,37 @@ impl<T: Real> Shard<T> {
         for i in 0..gp0 {
             self.uf[i] = self.up_nu[i] * self.c[i];
         }
-        let use_gp = co.nu_gp != 0.0;
+        let use_ss = co.nu_ss != 0.0 && plan.state_slope != 0.0;
+        let use_gp = co.nu_gp != 0.0 || use_ss;
         if use_gp {
             for i in 0..2 * b {
                 let row = gp0 + i;
-                let dc = valuedice::gp_row_backward(
-                    &self.gq_unit[i * d..(i + 1) * d],
-                    self.c[row],
-                    self.gp_norm[i],
-                    plan.gp_eps,
-                    co.nu_gp,
-                    2 * bt,
-                    &mut self.gq[i * d..(i + 1) * d],
-                );
+                let gq = &mut self.gq[i * d..(i + 1) * d];
+                let q = &self.gq_unit[i * d..(i + 1) * d];
+                let mut dc = if co.nu_gp != 0.0 {
+                    valuedice::gp_row_backward(
+                        q,
+                        self.c[row],
+                        self.gp_norm[i],
+                        plan.gp_eps,
+                        co.nu_gp,
+                        2 * bt,
+                        gq,
+                    )
+                } else {
+                    gq.fill(zero);
+                    zero
+                };
+                if use_ss {
+                    // ss·mean ‖c q[:S]‖²: Γ = ss (2/N) c q on the state columns.
+                    let c = self.c[row];
+                    let k = T::lit(co.nu_ss * 2.0 / (2 * bt) as f64);
+                    for (o, &x) in gq[..plan.obs].iter_mut().zip(&q[..plan.obs]) {
+                        let gamma = k * c * x;
+                        *o += c * gamma;
+                        dc += gamma * x;
+                    }
+                }
                 // σ(f)'s slope depends on f through σ′; the logit's does not.
                 self.uf[row] = if plan.sigmoid && !plan.gp_logit {
                     let sg = self.v[row];

@@ -7,7 +7,9 @@ use support::*;
 #[test]
 fn same_seed_same_bits_every_algo() {
     for algo in [Algo::Bc, Algo::ValueDice, Algo::SparseDice, Algo::Dac] {
-        for threads in [1, 2] {
+        // DAC's update runs on one thread (other counts are refused).
+        let counts: &[usize] = if algo == Algo::Dac { &[1] } else { &[1, 2] };
+        for &threads in counts {
             let hp = sparsedice_core::HyperParams { threads, ..hp() };
             let mut a = learner(algo, &hp, 42);
             let mut b = learner(algo, &hp, 42);

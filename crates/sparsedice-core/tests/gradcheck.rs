@@ -132,10 +132,16 @@ fn values(w: &World, plan: &Plan) -> Vec<(String, f64)> {
             v.push((SD_TERM_NAMES[k].to_string(), x));
         }
     }
+    if let Some(x) = t.state_slope {
+        v.push(("state_slope".to_string(), x));
+    }
     let wt = plan.w;
     v.push((
         "nu_total".into(),
-        lse - t.dice_linear + GP_W * t.grad_penalty + (0..5).map(|k| wt[k] * sd(k)).sum::<f64>(),
+        lse - t.dice_linear
+            + GP_W * t.grad_penalty
+            + plan.state_slope * t.state_slope.unwrap_or(0.0)
+            + (0..5).map(|k| wt[k] * sd(k)).sum::<f64>(),
     ));
     v.push((
         "pi_total".into(),
@@ -273,6 +279,27 @@ fn sparsedice_gp_on_logit() {
         "the option changes nothing: {on_logit:?} vs {on_output:?}"
     );
     check_config("sparsedice-gp-logit", p, 7);
+}
+
+#[test]
+fn state_slope_penalty() {
+    // ν's slope in the state alone, on σ(f), on the logit, and without the sigmoid.
+    for (name, sigmoid, logit, seed) in [
+        ("state-slope sigmoid", true, false, 21),
+        ("state-slope logit", true, true, 22),
+        ("state-slope valuedice", false, false, 23),
+    ] {
+        let w = if sigmoid { SD_W } else { [0.0; 7] };
+        let mut p = plan(sigmoid, w, false);
+        p.gp_logit = logit;
+        p.state_slope = 3.0;
+        let ss = values(&world(seed), &p)
+            .into_iter()
+            .find(|(k, _)| k == "state_slope")
+            .map(|(_, x)| x);
+        assert!(ss.is_some_and(|x| x > 1e-4), "{name}: penalty inactive: {ss:?}");
+        check_config(name, p, seed);
+    }
 }
 
 #[test]
