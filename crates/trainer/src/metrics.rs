@@ -28,7 +28,7 @@ pub const COLUMNS: [&str; 14] = [
 /// (one row per evaluation, like metrics.csv); a term the algorithm does not compute is empty.
 /// Spelled out (a stable file format) rather than built from `UpdateStats::named()` and
 /// `SD_TERM_NAMES`; a unit test pins the two lists to each other.
-pub const LOSS_COLUMNS: [&str; 27] = [
+pub const LOSS_COLUMNS: [&str; 28] = [
     "env_step",
     "update",
     "nu_loss",
@@ -46,6 +46,7 @@ pub const LOSS_COLUMNS: [&str; 27] = [
     "bellman",
     "bc",
     "self_imitation",
+    "state_slope",
     "disc_loss",
     "disc_gp",
     "disc_expert_logit",
@@ -256,6 +257,7 @@ mod tests {
         let stats = sparsedice_core::UpdateStats {
             sd: [Some(0.0); 7],
             dac: Some(Default::default()),
+            state_slope: Some(0.0),
             ..Default::default()
         };
         let mut names: Vec<&str> = stats.named().iter().map(|(n, _)| *n).collect();
