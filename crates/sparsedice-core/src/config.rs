@@ -163,6 +163,9 @@ pub struct DacParams {
     pub target_entropy: Option<f64>,
     /// The actor (and temperature, and target critics) step every this many critic steps.
     pub actor_update_freq: usize,
+    /// Weight of an expert-imitation term in the actor's loss: the mode action's squared error
+    /// on the kept examples (0 = off, the reference DAC).
+    pub bc_weight: f64,
 }
 
 impl Default for DacParams {
@@ -178,6 +181,7 @@ impl Default for DacParams {
             learn_alpha: true,
             target_entropy: None,
             actor_update_freq: 1,
+            bc_weight: 0.0,
         }
     }
 }
@@ -189,6 +193,7 @@ impl DacParams {
             ("dac.critic_lr", self.critic_lr),
             ("dac.disc_lr", self.disc_lr),
             ("dac.alpha_lr", self.alpha_lr),
+            ("dac.bc_weight", self.bc_weight),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(f, format!("must be finite and ≥ 0, got {v}"));

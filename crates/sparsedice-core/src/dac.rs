@@ -599,6 +599,52 @@ pub fn actor_loss_grad<T: Real>(
     out
 }
 
+/// The optional expert-imitation term of DAC's actor (`dac.bc_weight`):
+/// `κ Σ m ‖tanh μ(s*) − a*‖² / (Σ m + ε)` over the expert batch, `m = [s* not absorbing]`
+/// (the mode action regressed onto the kept examples, as `bc_loss: mse`). Adds its gradient
+/// into `grad` and returns the unweighted value.
+pub fn actor_bc_grad<T: Real>(
+    actor: &Actor<T>,
+    expert_s: &[T],
+    expert_a: &[T],
+    weight: f64,
+    cache: &mut Option<ActorCache<T>>,
+    grad: &mut Mlp<T>,
+) -> T {
+    let (sd, ad) = (actor.obs_dim(), actor.act_dim);
+    let n = expert_a.len() / ad;
+    let (h, one) = (actor.net.dims[1], T::lit(1.0));
+    let mut c = match cache.take() {
+        Some(c) if c.n == n && c.h1.len() == n * h && c.s.len() == n * sd => c,
+        _ => ActorCache::new(n, sd, h, ad),
+    };
+    c.s.copy_from_slice(&expert_s[..n * sd]);
+    c.eps.fill(T::lit(0.0));
+    c.forward(actor);
+    let m = |i: usize| {
+        if expert_s[i * sd + sd - 1] == T::lit(0.0) {
+            one
+        } else {
+            T::lit(0.0)
+        }
+    };
+    let denom = (0..n).fold(T::lit(0.0), |acc, i| acc + m(i)) + T::lit(MASK_EPS);
+    let mut value = T::lit(0.0);
+    for i in 0..n {
+        let wi = m(i) / denom;
+        for j in 0..ad {
+            let a = c.a[i * ad + j];
+            let r = a - expert_a[i * ad + j];
+            value += wi * r * r;
+            c.dout[i * 2 * ad + j] = T::lit(weight) * wi * T::lit(2.0) * r * (one - a * a);
+            c.dout[i * 2 * ad + ad + j] = T::lit(0.0);
+        }
+    }
+    c.backward_trunk(actor, grad);
+    *cache = Some(c);
+    value
+}
+
 /// What one DAC update reports (means over the batch; unweighted terms).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct DacStats {
@@ -612,8 +658,11 @@ pub struct DacStats {
     pub alpha: f32,
     pub alpha_loss: f32,
     pub entropy: f32,
-    /// `L_π` when the actor stepped in this update (`actor_update_freq`), else `None`.
+    /// `L_π` when the actor stepped in this update (`actor_update_freq`), else `None`
+    /// (the expert-imitation term included).
     pub pi_loss: Option<f32>,
+    /// The unweighted expert-imitation term when `dac.bc_weight` ≠ 0.
+    pub bc: Option<f32>,
     pub orth_reg: f32,
 }
 
@@ -679,6 +728,7 @@ pub struct DacWork {
     eps_next: Vec<f32>,
     eps: Vec<f32>,
     reward: Vec<f32>,
+    bc: Option<ActorCache<f32>>,
     backup: Option<Box<DacState>>,
 }
 
@@ -950,6 +1000,20 @@ impl DacState {
             );
             stats.alpha_loss = al.alpha_loss;
             stats.entropy = al.entropy;
+            let mut pi_loss = al.loss;
+            if p.bc_weight != 0.0 {
+                let bc = actor_bc_grad(
+                    actor,
+                    batch.expert_s,
+                    batch.expert_a,
+                    p.bc_weight,
+                    &mut work.bc,
+                    g_pi,
+                );
+                check_value(bc, step, "loss term bc")?;
+                stats.bc = Some(bc);
+                pi_loss += p.bc_weight as f32 * bc;
+            }
             check_value(al.loss, step, "loss term pi_loss")?;
             check_value(al.alpha_loss, step, "loss term alpha_loss")?;
             check_finite(&g_pi.data, step, "gradient of pi_loss wrt pi")?;
@@ -964,9 +1028,9 @@ impl DacState {
                 polyak(&mut self.tgt_q[k].data, &self.q[k].data, ctx.tau);
             }
             stats.alpha = self.alpha();
-            stats.pi_loss = Some(al.loss);
+            stats.pi_loss = Some(pi_loss);
             stats.orth_reg = al.orth_reg;
-            self.last_pi_loss = al.loss;
+            self.last_pi_loss = pi_loss;
         }
         Ok(stats)
     }

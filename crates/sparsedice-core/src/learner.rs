@@ -432,6 +432,8 @@ impl Learner {
             nu_loss: d.disc_loss + params.disc_gp_weight as f32 * d.disc_gp,
             pi_loss: d.pi_loss.unwrap_or(dac.last_pi_loss),
             orth_reg: d.orth_reg,
+            // DAC's optional expert-imitation term is logged as SparseDice's term 6 (`bc`).
+            sd: [None, None, None, None, None, d.bc, None],
             dac: Some(d),
             ..UpdateStats::default()
         })

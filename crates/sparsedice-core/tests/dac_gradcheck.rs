@@ -10,7 +10,8 @@ use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
 use sparsedice_core::actor::Actor;
 use sparsedice_core::dac::{
-    DiscWork, SacWork, actor_loss_grad, critic_loss_grad, disc_loss_grad, log1m_tanh2, softplus,
+    DiscWork, SacWork, actor_bc_grad, actor_loss_grad, critic_loss_grad, disc_loss_grad,
+    log1m_tanh2, softplus,
 };
 use sparsedice_core::nn::Mlp;
 
@@ -237,4 +238,30 @@ fn actor_loss_through_min_q_and_log_density_and_temperature() {
         .alpha_loss
     };
     compare("log alpha", &mut la, &[l.alpha_loss], &mut fa);
+}
+
+#[test]
+fn actor_expert_imitation_term() {
+    let mut rng = Pcg64::seed_from_u64(14);
+    let pi = actor(&mut rng);
+    let s = states(&mut rng);
+    let a = actions(&mut rng);
+    let w = 2.5;
+    let mut grad = Mlp::zeros(pi.net.dims, true);
+    let v = actor_bc_grad(&pi, &s, &a, w, &mut None, &mut grad);
+    assert!(v > 0.0);
+    let mut p = pi.net.data.clone();
+    let mut f = |p: &[f64]| {
+        let mut x = pi.clone();
+        x.net.data.copy_from_slice(p);
+        let mut g = Mlp::zeros(x.net.dims, true);
+        w * actor_bc_grad(&x, &s, &a, w, &mut None, &mut g)
+    };
+    compare("actor bc", &mut p, &grad.data, &mut f);
+    // It adds to what is there (the actor's own loss gradient comes first).
+    let mut twice = grad.clone();
+    actor_bc_grad(&pi, &s, &a, w, &mut None, &mut twice);
+    for (x, y) in twice.data.iter().zip(&grad.data) {
+        assert!((x - 2.0 * y).abs() <= 1e-12 * (1.0 + y.abs()));
+    }
 }
