@@ -390,7 +390,11 @@ impl<T: Real> SacWork<T> {
     fn take_actor_cache(&mut self, n: usize, actor: &Actor<T>) -> ActorCache<T> {
         let (s, h, a) = (actor.obs_dim(), actor.net.dims[1], actor.act_dim);
         match self.pi.take() {
-            Some(c) if c.n == n && c.s.len() == n * s && c.h1.len() == n * h && c.a.len() == n * a => c,
+            Some(c)
+                if c.n == n && c.s.len() == n * s && c.h1.len() == n * h && c.a.len() == n * a =>
+            {
+                c
+            }
             _ => ActorCache::new(n, s, h, a),
         }
     }
@@ -914,8 +918,22 @@ impl DacState {
         // 1. Discriminator.
         work.x_expert.resize(n * d0, 0.0);
         work.x_policy.resize(n * d0, 0.0);
-        concat_rows(&mut work.x_expert, batch.expert_s, batch.expert_a, n, sd, ad);
-        concat_rows(&mut work.x_policy, batch.policy_s, batch.policy_a, n, sd, ad);
+        concat_rows(
+            &mut work.x_expert,
+            batch.expert_s,
+            batch.expert_a,
+            n,
+            sd,
+            ad,
+        );
+        concat_rows(
+            &mut work.x_policy,
+            batch.policy_s,
+            batch.policy_a,
+            n,
+            sd,
+            ad,
+        );
         let g_disc = work
             .g_disc
             .get_or_insert_with(|| Mlp::zeros(self.disc.dims, true));

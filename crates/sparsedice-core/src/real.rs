@@ -108,6 +108,12 @@ fn tanh_rational(x: f32) -> f32 {
     p / q
 }
 
+/// Logistic sigmoid.
+#[inline(always)]
+pub fn sigmoid<T: Real>(x: T) -> T {
+    T::lit(1.0) / (T::lit(1.0) + (-x).exp())
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
@@ -119,15 +125,12 @@ mod tests {
             worst = worst.max(err);
         }
         for x in [-1e4f32, -50.0, 50.0, 1e4] {
-            assert_eq!(super::tanh_rational(x).abs(), 1.0f32.min(super::tanh_rational(x).abs()));
+            assert_eq!(
+                super::tanh_rational(x).abs(),
+                1.0f32.min(super::tanh_rational(x).abs())
+            );
             assert!((super::tanh_rational(x).abs() - 1.0).abs() < 1e-6);
         }
         assert!(worst < 5e-7, "max error {worst:e}");
     }
-}
-
-/// Logistic sigmoid.
-#[inline(always)]
-pub fn sigmoid<T: Real>(x: T) -> T {
-    T::lit(1.0) / (T::lit(1.0) + (-x).exp())
 }

@@ -62,7 +62,7 @@ fn actions(rng: &mut Pcg64) -> Vec<f64> {
 }
 
 /// Max relative error between an analytic gradient and central differences of `f`.
-fn compare(name: &str, params: &mut Vec<f64>, analytic: &[f64], f: &mut dyn FnMut(&[f64]) -> f64) {
+fn compare(name: &str, params: &mut [f64], analytic: &[f64], f: &mut dyn FnMut(&[f64]) -> f64) {
     let mut worst = 0.0f64;
     let mut norm = 0.0f64;
     for i in 0..params.len() {
@@ -77,17 +77,26 @@ fn compare(name: &str, params: &mut Vec<f64>, analytic: &[f64], f: &mut dyn FnMu
         worst = worst.max(err);
         norm += analytic[i].abs();
     }
-    assert!(norm > 1e-8, "{name}: the gradient is zero, nothing was checked");
+    assert!(
+        norm > 1e-8,
+        "{name}: the gradient is zero, nothing was checked"
+    );
     assert!(worst < 1e-5, "{name}: max relative error {worst:e}");
 }
 
 #[test]
 fn stable_helpers_match_their_definitions() {
     for &x in &[-30.0f64, -3.0, -0.2, 0.0, 0.7, 4.0, 30.0] {
-        assert!((softplus(x) - (1.0 + x.exp()).ln()).abs() < 1e-12, "softplus({x})");
+        assert!(
+            (softplus(x) - (1.0 + x.exp()).ln()).abs() < 1e-12,
+            "softplus({x})"
+        );
         let t = x.tanh();
         if x.abs() < 10.0 {
-            assert!((log1m_tanh2(x) - (1.0 - t * t).ln()).abs() < 1e-9, "log1m_tanh2({x})");
+            assert!(
+                (log1m_tanh2(x) - (1.0 - t * t).ln()).abs() < 1e-9,
+                "log1m_tanh2({x})"
+            );
         }
     }
     // Saturated tanh: still finite.
@@ -115,7 +124,12 @@ fn discriminator_gan_loss_and_gradient_penalty() {
             let l = disc_loss_grad(&m, &xe, &xp, &u, gp_w, &mut DiscWork::default(), &mut g);
             l.gan + gp_w * l.gp
         };
-        compare(&format!("disc (gp weight {gp_w})"), &mut p, &grad.data, &mut f);
+        compare(
+            &format!("disc (gp weight {gp_w})"),
+            &mut p,
+            &grad.data,
+            &mut f,
+        );
     }
 }
 

@@ -297,7 +297,10 @@ fn state_slope_penalty() {
             .into_iter()
             .find(|(k, _)| k == "state_slope")
             .map(|(_, x)| x);
-        assert!(ss.is_some_and(|x| x > 1e-4), "{name}: penalty inactive: {ss:?}");
+        assert!(
+            ss.is_some_and(|x| x > 1e-4),
+            "{name}: penalty inactive: {ss:?}"
+        );
         check_config(name, p, seed);
     }
 }

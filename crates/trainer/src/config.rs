@@ -537,7 +537,10 @@ mod tests {
             ("num_trajectories: 0", "num_trajectories"),
             ("action_noise: -1", "action_noise"),
             ("updates_per_step: 0", "updates_per_step"),
-            ("learner: {weights: {bc: -1}}", "term 6 weight must be finite and ≥ 0"),
+            (
+                "learner: {weights: {bc: -1}}",
+                "term 6 weight must be finite and ≥ 0",
+            ),
             ("learner: {gp_weight: -10}", "gp_weight"),
             (
                 "algo: sparsedice\nlearner: {dac: {critic_lr: 1e-3}}",
@@ -547,8 +550,14 @@ mod tests {
                 "algo: dac\nlearner: {dac: {actor_update_freq: 0}}",
                 "dac.actor_update_freq",
             ),
-            ("algo: dac\nlearner: {dac: {alpha_init: 0}}", "dac.alpha_init"),
-            ("algo: dac\nlearner: {threads: 2}", "the DAC update runs on one thread"),
+            (
+                "algo: dac\nlearner: {dac: {alpha_init: 0}}",
+                "dac.alpha_init",
+            ),
+            (
+                "algo: dac\nlearner: {threads: 2}",
+                "the DAC update runs on one thread",
+            ),
             ("algo: dac\nlearner: {dac: {disc_lr: -1}}", "dac.disc_lr"),
         ] {
             let e = Config::from_yaml(yaml, "t").unwrap_err().to_string();

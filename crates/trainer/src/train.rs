@@ -567,7 +567,9 @@ fn env_step(run: &mut Run, cfg: &Config, x: &mut StepScratch) -> Result<()> {
         for e in x.noise.iter_mut() {
             *e = run.rng.sample(StandardNormal);
         }
-        run.learner.actor().sample(&run.state.obs, &x.noise, &mut x.act);
+        run.learner
+            .actor()
+            .sample(&run.state.obs, &x.noise, &mut x.act);
         if x.act.iter().any(|a| !a.is_finite()) {
             return Err(run.diverged("the actor produced a non-finite action".into()));
         }
