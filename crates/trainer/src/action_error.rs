@@ -41,7 +41,7 @@ impl ActionError {
     }
 }
 
-/// The names of [`Partition::part`]'s indices.
+/// The names of `Partition::part`'s indices.
 pub const PART_NAMES: [&str; 3] = ["kept", "dropped", "other"];
 
 /// Which part of a run's demonstration file each step is: 0 kept (an example the learner was
