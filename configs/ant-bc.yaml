@@ -9,8 +9,9 @@ seed: 0
 # --demos FILE or --demos-dir DIR (e.g. ../shared/experts/datasets).
 demos_dir: data/demos
 num_trajectories: 10
-# Periodic(20): every 20th step of each trajectory, about 500 examples from 10 trajectories.
-sampler: {kind: periodic, t: 20}
+# Periodic(20) with a random offset per trajectory (as GAIL and DAC subsample): about 500
+# examples from 10 trajectories.
+sampler: {kind: periodic, t: 20, offset: random}
 max_env_steps: 1e5
 updates_per_step: 5
 random_steps: 2000

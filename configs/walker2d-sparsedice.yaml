@@ -1,6 +1,8 @@
 # Walker2d, sparsedice, at the reference budgets (1e5 env steps, 5 updates per step = 5e5 updates).
-# SparseDice: ValueDICE + the regularizers (weights under learner.weights) and a sigmoid on
-# nu. The default weights and pi_lr are the Hopper reduced-budget ablation's pick (README,
+# SparseDice with a state-flat nu: the paper's method (configs/walker2d-sparsedice-paper.yaml)
+# plus a penalty on nu's slope in the state alone (learner.state_slope_weight), which keeps nu
+# from marking which states are examples (README, "Sparse imitation").
+# The default weights and pi_lr are the Hopper reduced-budget ablation's pick (README,
 # "Learning"); the paper gives none.
 # Every key is documented in docs/trainer.md; omitted keys take their defaults.
 env: Walker2d
@@ -10,8 +12,9 @@ seed: 0
 # --demos FILE or --demos-dir DIR (e.g. ../shared/experts/datasets).
 demos_dir: data/demos
 num_trajectories: 10
-# Periodic(20): every 20th step of each trajectory, about 500 examples from 10 trajectories.
-sampler: {kind: periodic, t: 20}
+# Periodic(20) with a random offset per trajectory (as GAIL and DAC subsample): about 500
+# examples from 10 trajectories.
+sampler: {kind: periodic, t: 20, offset: random}
 max_env_steps: 1e5
 updates_per_step: 5
 random_steps: 2000
@@ -33,3 +36,5 @@ learner:
   # defaults: {expert_contrastive: 0, rb_contrastive: 0, rb_expert: 0, expert_mean: 1,
   #            bellman: 1, bc: 10, self_imitation: 0}
   tau: 0.005
+  # mean |d nu / d s|^2 at the gradient penalty's interpolates (0 = the paper's method).
+  state_slope_weight: 10

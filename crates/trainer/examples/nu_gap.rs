@@ -7,6 +7,9 @@
 //! dropped steps of its trajectories, and the other trajectories. A ν that is low on the kept
 //! steps and high on the dropped ones *with the expert's actions* has learned which states
 //! are examples, not which actions are the expert's: its action-gradient says little there.
+//!
+//! For a DAC run the same table holds the discriminator's logit D(s, a) (its reward): high
+//! where it believes the pair is the expert's.
 use std::path::PathBuf;
 use trainer::action_error::{PART_NAMES, visit_steps};
 use trainer::expert::select;
@@ -28,7 +31,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let od = pf.obs_dim;
     let mut x = vec![0.0f32; od + 1 + pf.act_dim];
     let (mut scratch, mut out) = (Vec::new(), [0.0f32; 1]);
+    let dac = learner.dac();
+    let act_dim = pf.act_dim;
     let mut value = |x: &[f32]| {
+        if let Some(d) = dac {
+            let (s, a) = x.split_at(x.len() - act_dim);
+            return f64::from(d.reward(s, a, act_dim)[0]);
+        }
         nu.forward_row(x, &mut scratch, &mut out);
         let f = f64::from(out[0]);
         if sigmoid { 1.0 / (1.0 + (-f).exp()) } else { f }
@@ -51,12 +60,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         k.2 += 1;
         Ok(())
     })?;
-    println!(
-        "{} (update {}, sigmoid {sigmoid}): mean ν",
-        dir.display(),
-        learner.updates()
-    );
-    println!("  part      states   ν(s, a*)   ν(s, π(s))");
+    let what = if dac.is_some() {
+        "dac): mean discriminator logit".to_string()
+    } else {
+        format!("sigmoid {sigmoid}): mean ν")
+    };
+    println!("{} (update {}, {what}", dir.display(), learner.updates());
+    let f = if dac.is_some() { "D" } else { "ν" };
+    println!("  part      states   {f}(s, a*)   {f}(s, π(s))");
     for (name, (se, sp, n)) in PART_NAMES.into_iter().zip(acc) {
         if n > 0 {
             let m = n as f64;
