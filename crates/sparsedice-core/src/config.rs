@@ -166,6 +166,9 @@ pub struct DacParams {
     /// Weight of an expert-imitation term in the actor's loss: the mode action's squared error
     /// on the kept examples (0 = off, the reference DAC).
     pub bc_weight: f64,
+    /// Share of the SAC batch drawn from the expert examples (the rest from the policy's
+    /// transitions); `None` = rows uniform over both together, as the reference's SAC replay.
+    pub sac_expert_fraction: Option<f64>,
 }
 
 impl Default for DacParams {
@@ -182,6 +185,7 @@ impl Default for DacParams {
             target_entropy: None,
             actor_update_freq: 1,
             bc_weight: 0.0,
+            sac_expert_fraction: None,
         }
     }
 }
@@ -218,6 +222,14 @@ impl DacParams {
         }
         if self.disc_hidden == 0 {
             return bad("dac.disc_hidden", "must be ≥ 1".into());
+        }
+        if let Some(f) = self.sac_expert_fraction
+            && !(0.0..=1.0).contains(&f)
+        {
+            return bad(
+                "dac.sac_expert_fraction",
+                format!("must be in [0, 1], got {f}"),
+            );
         }
         if self.actor_update_freq == 0 {
             return bad("dac.actor_update_freq", "must be ≥ 1".into());

@@ -559,6 +559,10 @@ mod tests {
                 "the DAC update runs on one thread",
             ),
             ("algo: dac\nlearner: {dac: {disc_lr: -1}}", "dac.disc_lr"),
+            (
+                "algo: dac\nlearner: {dac: {sac_expert_fraction: 1.5}}",
+                "dac.sac_expert_fraction",
+            ),
         ] {
             let e = Config::from_yaml(yaml, "t").unwrap_err().to_string();
             assert!(e.contains(key), "{yaml}: {e}");

@@ -634,7 +634,8 @@ fn update(run: &mut Run, bc: bool, buffers: &mut BatchBuffers, opts: &TrainOptio
             &mut buffers.rb_s2,
         );
         if run.cfg.algo == Algo::Dac {
-            sample_sac_batch(&run.expert, &run.replay, &mut run.rng, buffers);
+            let f = run.cfg.learner.dac_params().sac_expert_fraction;
+            sample_sac_batch(&run.expert, &run.replay, f, &mut run.rng, buffers);
         }
     }
     if opts.inject_nan_at_update == Some(run.learner.updates()) {
@@ -674,17 +675,23 @@ fn update(run: &mut Run, bc: bool, buffers: &mut BatchBuffers, opts: &TrainOptio
 
 /// DAC's SAC batch: rows drawn uniformly from the expert examples and the policy's
 /// transitions together (the reference's SAC replay starts with the expert data, then receives
-/// every policy transition).
+/// every policy transition), or a fixed share of expert rows (`dac.sac_expert_fraction`).
 fn sample_sac_batch(
     expert: &ExpertData,
     replay: &ReplayBuffer,
+    expert_fraction: Option<f64>,
     rng: &mut Pcg64,
     b: &mut BatchBuffers,
 ) {
     let (od, ad) = (expert.obs_dim, expert.act_dim);
     let (ne, total) = (expert.len(), expert.len() + replay.len());
+    let n_expert = expert_fraction.map(|f| (f * b.rows as f64).round() as usize);
     for r in 0..b.rows {
-        let i = rng.random_range(0..total);
+        let i = match n_expert {
+            None => rng.random_range(0..total),
+            Some(k) if r < k => rng.random_range(0..ne),
+            Some(_) => ne + rng.random_range(0..replay.len()),
+        };
         let (s, a, s2) = if i < ne {
             expert.row(i)
         } else {
@@ -783,4 +790,53 @@ pub fn eval_policy(
             message: e.to_string(),
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Expert rows carry a = +1, replay rows a = −1, so a batch says where each row came from.
+    fn parts() -> (ExpertData, ReplayBuffer) {
+        let (od, ad, ne) = (2, 1, 7);
+        let expert = ExpertData {
+            path: PathBuf::from("x.npz"),
+            sha256: String::new(),
+            trajectories_in_file: 1,
+            examples: ne,
+            obs_dim: od,
+            act_dim: ad,
+            s: vec![0.5; ne * od],
+            a: vec![1.0; ne * ad],
+            s2: vec![0.5; ne * od],
+            action_pool: vec![1.0; ne * ad],
+            normalizer: demos::Normalizer {
+                shift: vec![0.0; od - 1],
+                scale: vec![1.0; od - 1],
+            },
+        };
+        let mut replay = ReplayBuffer::new(od, ad, None, 0);
+        for _ in 0..93 {
+            replay.push(&[0.1, 0.0], &[-1.0], &[0.2, 0.0]);
+        }
+        (expert, replay)
+    }
+
+    fn expert_share(fraction: Option<f64>, seed: u64) -> f64 {
+        let (expert, replay) = parts();
+        let mut b = BatchBuffers::new(400, 2, 1).with_sac(2, 1);
+        let mut rng = Pcg64::seed_from_u64(seed);
+        sample_sac_batch(&expert, &replay, fraction, &mut rng, &mut b);
+        b.sac_a.iter().filter(|&&a| a > 0.0).count() as f64 / 400.0
+    }
+
+    #[test]
+    fn sac_batch_mixes_expert_and_policy_rows() {
+        // Uniform over the union: 7 of 100 rows are expert rows.
+        let share = expert_share(None, 1);
+        assert!((share - 0.07).abs() < 0.04, "{share}");
+        assert_eq!(expert_share(Some(0.25), 2), 0.25);
+        assert_eq!(expert_share(Some(1.0), 3), 1.0);
+        assert_eq!(expert_share(Some(0.0), 4), 0.0);
+    }
 }
