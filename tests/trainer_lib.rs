@@ -362,10 +362,23 @@ fn shipped_configs_parse_and_validate() {
                 "{}",
                 path.display()
             );
+            // `<env>-<algo>[-variant].yaml` names its algorithm.
+            let stem = path.file_stem().unwrap().to_string_lossy().into_owned();
+            if let Some(algo) = stem.split('-').nth(1) {
+                assert_eq!(
+                    trainer::config::algo_name(cfg.algo),
+                    algo,
+                    "{}",
+                    path.display()
+                );
+            }
             n += 1;
         }
     }
-    assert_eq!(n, 13, "4 envs x 3 algorithms + quickstart");
+    assert_eq!(
+        n, 21,
+        "4 envs x (bc, valuedice, sparsedice, sparsedice-paper, dac) + quickstart"
+    );
     let hopper = Config::load(&dir.join("hopper-sparsedice.yaml")).unwrap();
     assert_eq!(
         (
@@ -379,9 +392,12 @@ fn shipped_configs_parse_and_validate() {
         hopper.sampler,
         trainer::SamplerConfig::Periodic {
             t: 20,
-            offset: trainer::OffsetConfig::Fixed(0)
+            offset: trainer::OffsetConfig::Random
         }
     );
+    assert_eq!(hopper.learner.state_slope_weight, 10.0);
+    let paper = Config::load(&dir.join("hopper-sparsedice-paper.yaml")).unwrap();
+    assert_eq!(paper.learner.state_slope_weight, 0.0, "the paper's method");
 }
 
 #[test]
@@ -505,28 +521,4 @@ fn policy_snapshots_every_policy_interval() {
         e.contains("policy_interval") && e.contains("eval_interval (100)"),
         "{e}"
     );
-}
-
-#[test]
-fn every_shipped_config_loads_and_validates() {
-    let dir = sparsedice_tests::repo_root().join("configs");
-    let mut n = 0;
-    for entry in std::fs::read_dir(&dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.extension().is_some_and(|e| e == "yaml") {
-            let cfg = Config::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-            let stem = path.file_stem().unwrap().to_string_lossy().into_owned();
-            // `<env>-<algo>[-variant].yaml` names its algorithm.
-            if let Some(algo) = stem.split('-').nth(1) {
-                assert_eq!(
-                    trainer::config::algo_name(cfg.algo),
-                    algo,
-                    "{}",
-                    path.display()
-                );
-            }
-            n += 1;
-        }
-    }
-    assert!(n >= 17, "only {n} configs found in {}", dir.display());
 }
