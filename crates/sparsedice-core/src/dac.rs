@@ -28,6 +28,7 @@ use serde::{Deserialize, Serialize};
 use crate::actor::{Actor, ActorCache, col_sum_add, mlp_backward, relu_mask};
 use crate::config::{DacParams, HyperParams};
 use crate::error::CoreError;
+use crate::learner::check_finite;
 use crate::linalg::{self, gemm};
 use crate::nn::{Mlp, dot};
 use crate::optim::{Adam, orth_reg, polyak};
@@ -897,10 +898,10 @@ impl DacState {
             b.copy_into(self);
         }
         let stats = result?;
-        check_finite(&actor.net.data, step, "parameter pi")?;
-        check_finite(&self.disc.data, step, "parameter disc")?;
-        check_finite(&self.q[0].data, step, "parameter q1")?;
-        check_finite(&self.q[1].data, step, "parameter q2")?;
+        check_net(&actor.net, step, "parameter pi")?;
+        check_net(&self.disc, step, "parameter disc")?;
+        check_net(&self.q[0], step, "parameter q1")?;
+        check_net(&self.q[1], step, "parameter q2")?;
         Ok(stats)
     }
 
@@ -952,7 +953,7 @@ impl DacState {
         stats.disc_policy_logit = dl.policy_logit;
         check_value(dl.gan, step, "loss term disc_loss")?;
         check_value(dl.gp, step, "loss term disc_gp")?;
-        check_finite(&g_disc.data, step, "gradient of disc_loss wrt disc")?;
+        check_net(g_disc, step, "gradient of disc_loss wrt disc")?;
         self.disc_opt.step(&mut self.disc.data, &g_disc.data);
 
         // 2. Rewards from the updated discriminator.
@@ -992,7 +993,7 @@ impl DacState {
         stats.alpha = alpha;
         check_value(cl.loss, step, "loss term critic_loss")?;
         for k in 0..2 {
-            check_finite(&g_q[k].data, step, "gradient of critic_loss wrt q")?;
+            check_net(&g_q[k], step, "gradient of critic_loss wrt q")?;
         }
         for k in 0..2 {
             self.q_opt[k].step(&mut self.q[k].data, &g_q[k].data);
@@ -1034,7 +1035,7 @@ impl DacState {
             }
             check_value(al.loss, step, "loss term pi_loss")?;
             check_value(al.alpha_loss, step, "loss term alpha_loss")?;
-            check_finite(&g_pi.data, step, "gradient of pi_loss wrt pi")?;
+            check_net(g_pi, step, "gradient of pi_loss wrt pi")?;
             actor_opt.step(&mut actor.net.data, &g_pi.data);
             if p.learn_alpha {
                 let mut la = [self.log_alpha];
@@ -1054,6 +1055,11 @@ impl DacState {
     }
 }
 
+/// One non-finite check for every network: the message names the tensor, as the learner's.
+fn check_net(m: &Mlp<f32>, step: u64, what: &str) -> Result<(), CoreError> {
+    check_finite(&m.data, step, |i| format!("{what}.{}", m.tensor_name(i)))
+}
+
 fn check_value(v: f32, step: u64, what: &str) -> Result<(), CoreError> {
     if v.is_finite() {
         Ok(())
@@ -1062,15 +1068,5 @@ fn check_value(v: f32, step: u64, what: &str) -> Result<(), CoreError> {
             step,
             what: what.to_string(),
         })
-    }
-}
-
-fn check_finite(x: &[f32], step: u64, what: &str) -> Result<(), CoreError> {
-    match x.iter().position(|v| !v.is_finite()) {
-        Some(i) => Err(CoreError::NonFinite {
-            step,
-            what: format!("{what} (index {i})"),
-        }),
-        None => Ok(()),
     }
 }

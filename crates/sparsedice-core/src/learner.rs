@@ -669,7 +669,11 @@ fn check_terms(t: &Terms, step: u64) -> Result<(), CoreError> {
     }
 }
 
-fn check_finite(x: &[f32], step: u64, what: impl Fn(usize) -> String) -> Result<(), CoreError> {
+pub(crate) fn check_finite(
+    x: &[f32],
+    step: u64,
+    what: impl Fn(usize) -> String,
+) -> Result<(), CoreError> {
     match x.iter().position(|v| !v.is_finite()) {
         Some(i) => Err(CoreError::NonFinite {
             step,
