@@ -180,6 +180,54 @@ fn resume_is_bit_exact_bc() {
     resume_matches("bc");
 }
 
+/// A complete run trained longer (a raised `max_env_steps`) ends where a run with the longer
+/// budget from the start ends; a budget below the run's env step is refused.
+#[test]
+fn raising_max_env_steps_extends_a_complete_run_exactly() {
+    let dir = scratch("extend");
+    let reg = registry_with_point();
+    let long = point_config(&dir, "sparsedice");
+    let short = Config {
+        max_env_steps: 200,
+        ..long.clone()
+    };
+    let whole = dir.join("whole");
+    train(&long, &opts(&whole), &reg).unwrap();
+    let ext = dir.join("extended");
+    let out = train(&short, &opts(&ext), &reg).unwrap();
+    assert!(matches!(out, Outcome::Completed { .. }), "{out:?}");
+    let out = train(&long, &opts(&ext), &reg).unwrap();
+    assert!(matches!(out, Outcome::Completed { .. }), "{out:?}");
+    let (la, ra, _) = learner_bytes(&whole);
+    let (lb, rb, _) = learner_bytes(&ext);
+    assert!(la == lb, "learner state differs after extending");
+    assert!(ra == rb, "replay buffer differs after extending");
+    assert_same_curves(&whole, &ext);
+    assert_eq!(
+        Config::load(&ext.join("config.yaml"))
+            .unwrap()
+            .max_env_steps,
+        300
+    );
+    let err = train(&short, &opts(&ext), &reg);
+    assert!(
+        matches!(err, Ok(Outcome::AlreadyComplete { .. })),
+        "a complete run past a lower budget has nothing to do: {err:?}"
+    );
+    // Interrupted at 250, then asked to stop at 200: refused, naming both steps.
+    let mid = dir.join("mid");
+    let o = TrainOptions {
+        stop_after_env_steps: Some(250),
+        ..opts(&mid)
+    };
+    train(&long, &o, &reg).unwrap();
+    let err = train(&short, &opts(&mid), &reg).unwrap_err().to_string();
+    assert!(
+        err.contains("env step 250") && err.contains("max_env_steps 200"),
+        "{err}"
+    );
+}
+
 #[test]
 fn nan_ends_the_run_and_keeps_the_last_good_checkpoint() {
     let dir = scratch("nan");

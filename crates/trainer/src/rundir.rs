@@ -18,8 +18,11 @@ use serde::Serialize;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
-/// Keys that may differ when resuming (they do not change what the run computes).
-pub const RESUME_FREE_KEYS: [&str; 6] = [
+/// Keys that may differ when resuming (they do not change what the run computes up to the
+/// checkpoint). `max_env_steps` may be raised to train a run longer; `train` refuses a value
+/// below the checkpoint's env step.
+pub const RESUME_FREE_KEYS: [&str; 7] = [
+    "max_env_steps",
     "run_dir",
     "out_dir",
     "demos",
@@ -91,10 +94,12 @@ impl RunDir {
         self.write_json("status.json", &v)
     }
 
-    pub fn is_complete(&self) -> Result<bool> {
+    /// The env step at which the run completed, if `status.json` says it did.
+    pub fn completed_at(&self) -> Result<Option<u64>> {
         Ok(self
             .read_json("status.json")?
-            .is_some_and(|s| s["state"] == "complete"))
+            .filter(|s| s["state"] == "complete")
+            .map(|s| s["env_step"].as_u64().unwrap_or(0)))
     }
 }
 

@@ -275,7 +275,8 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
         .clone()
         .unwrap_or_else(|| cfg.run_dir_for(opts.config_path.as_deref()));
     let dir = RunDir::create(&dir_path)?;
-    if dir.is_complete()? && dir.checkpoint().is_file() {
+    // A complete run is done unless the config raised `max_env_steps` (train longer).
+    if dir.completed_at()?.is_some_and(|t| t >= cfg.max_env_steps) && dir.checkpoint().is_file() {
         return Ok(Outcome::AlreadyComplete { run_dir: dir_path });
     }
     let mut env = registry.make(&cfg.env, &cfg.env_options)?;
@@ -296,6 +297,15 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
                     path: dir_path,
                     message: format!(
                         "holds a run with a different config ({diff}); choose another run_dir or delete it"
+                    ),
+                });
+            }
+            if ck.state.env_step > cfg.max_env_steps {
+                return Err(TrainError::RunDir {
+                    path: dir_path,
+                    message: format!(
+                        "holds a run at env step {}, past max_env_steps {}; a run can be extended, not shortened",
+                        ck.state.env_step, cfg.max_env_steps
                     ),
                 });
             }
@@ -327,6 +337,12 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
                 dir.checkpoint().display(),
                 ck.state.env_step
             );
+            // A raised budget: the run dir's config says what the run now trains to.
+            let saved = Config::from_yaml(&ck.config_yaml, "<checkpoint config>")?;
+            if saved.max_env_steps != cfg.max_env_steps {
+                std::fs::write(dir.file("config.yaml"), cfg.to_yaml()?)
+                    .map_err(|e| TrainError::io(dir.file("config.yaml"), e))?;
+            }
             note_session(&dir, ck.state.env_step)?;
             (
                 ck.learner, ck.replay, ck.rng, ck.state, metrics, losses, label,
