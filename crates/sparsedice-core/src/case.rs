@@ -217,6 +217,7 @@ impl<T: Real> CaseData<T> {
             contrast_a: g("contrast_expert_a"),
             uniform_a: g("uniform_a"),
             gp_u: g("gp_u"),
+            prior: None,
             eps: SAMPLES.map(|s| g(DATA_KEYS[9 + s as usize])),
             eps_tgt: g("eps_rb_tgt"),
         }

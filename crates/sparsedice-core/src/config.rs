@@ -238,6 +238,61 @@ impl DacParams {
     }
 }
 
+/// ValueDICE/SparseDice option `learner.disc_ratio`: the expert's Bellman pairs
+/// `ν(s*, a*) − γ ν(s*′, a′)` leave the log-sum-exp term and replay pairs weighted by a
+/// discriminator's density ratio `d^E/d^R(s, a)` take their place (`E_E[f] = E_R[(d^E/d^R) f]`),
+/// so no expert successor `s*′` enters the objective: the ratio comes from an (s, a) GAN
+/// discriminator (expert vs replay, gradient penalty at interpolates, as DAC's) whose logit is
+/// `log d^E/d^R`. See [`crate::ratio`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DiscRatioParams {
+    /// Share λ ∈ [0, 1] of the expert's prior mass moved onto ratio-weighted replay rows
+    /// (1 = the expert pairs leave entirely; 0 = ValueDICE's term, the discriminator unused).
+    pub weight: f64,
+    /// Adam rate of the discriminator.
+    pub disc_lr: f64,
+    /// Weight of the discriminator's gradient penalty `(‖∇D‖ − 1)²` at interpolates.
+    pub disc_gp_weight: f64,
+    /// Width of the discriminator's two tanh layers.
+    pub disc_hidden: usize,
+}
+
+impl Default for DiscRatioParams {
+    fn default() -> Self {
+        DiscRatioParams {
+            weight: 1.0,
+            disc_lr: 1e-3,
+            disc_gp_weight: 10.0,
+            disc_hidden: 256,
+        }
+    }
+}
+
+impl DiscRatioParams {
+    pub fn validate(&self) -> Result<(), CoreError> {
+        let bad = |field: &'static str, why: String| Err(CoreError::Config { field, why });
+        if !(0.0..=1.0).contains(&self.weight) {
+            return bad(
+                "disc_ratio.weight",
+                format!("must be in [0, 1], got {}", self.weight),
+            );
+        }
+        for (f, v) in [
+            ("disc_ratio.disc_lr", self.disc_lr),
+            ("disc_ratio.disc_gp_weight", self.disc_gp_weight),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(f, format!("must be finite and ≥ 0, got {v}"));
+            }
+        }
+        if self.disc_hidden == 0 {
+            return bad("disc_ratio.disc_hidden", "must be ≥ 1".into());
+        }
+        Ok(())
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct HyperParams {
@@ -280,6 +335,9 @@ pub struct HyperParams {
     pub threads: usize,
     /// DAC's options (`None` = their defaults under `algo: dac`; refused for other algorithms).
     pub dac: Option<DacParams>,
+    /// ValueDICE/SparseDice: replace the expert's Bellman pairs by discriminator-weighted
+    /// replay pairs (`None` = off, the paper's objective).
+    pub disc_ratio: Option<DiscRatioParams>,
 }
 
 impl Default for HyperParams {
@@ -309,6 +367,7 @@ impl Default for HyperParams {
             bc_loss: BcLoss::Nll,
             threads: 1,
             dac: None,
+            disc_ratio: None,
         }
     }
 }
@@ -342,6 +401,12 @@ impl HyperParams {
                 why: format!("DAC options are only for algo dac, not {}", algo.name()),
             });
         }
+        if self.disc_ratio.is_some() && !matches!(algo, Algo::ValueDice | Algo::SparseDice) {
+            return Err(CoreError::Config {
+                field: "disc_ratio",
+                why: format!("is for valuedice and sparsedice, not {}", algo.name()),
+            });
+        }
         if self.state_slope_weight != 0.0 && !matches!(algo, Algo::ValueDice | Algo::SparseDice) {
             return Err(CoreError::Config {
                 field: "state_slope_weight",
@@ -361,6 +426,9 @@ impl HyperParams {
         let bad = |field: &'static str, why: String| Err(CoreError::Config { field, why });
         if let Some(d) = &self.dac {
             d.validate()?;
+        }
+        if let Some(r) = &self.disc_ratio {
+            r.validate()?;
         }
         let finite = [
             ("state_slope_weight", self.state_slope_weight),

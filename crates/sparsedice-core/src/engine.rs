@@ -166,6 +166,7 @@ impl<T: Real> Engine<T> {
             g(nb.next_r),
             p.gamma,
             p.alpha,
+            inp.prior,
         );
         let gp = valuedice::gp_value(&self.gnorm);
         let mut t = Terms {

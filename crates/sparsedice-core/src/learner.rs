@@ -18,6 +18,7 @@ use crate::nn::Mlp;
 use crate::optim::{Adam, polyak};
 use crate::plan::{Coefs, Plan, SAMPLES, SD_TERM_NAMES, Terms};
 use crate::prof::{Clock, Prof};
+use crate::ratio::{RatioDisc, RatioStats, RatioWork};
 use crate::shard::{Inputs, Nets};
 
 /// One training batch: `B` rows each; `S` = observation width (absorbing flag included).
@@ -57,6 +58,8 @@ pub struct UpdateStats {
     pub bc_loss: f32,
     /// DAC only: the discriminator, critic and temperature values.
     pub dac: Option<DacStats>,
+    /// `disc_ratio` only: its discriminator and the ratio weights' effective sample size.
+    pub ratio: Option<RatioStats>,
 }
 
 impl UpdateStats {
@@ -81,6 +84,9 @@ impl UpdateStats {
         }
         if let Some(d) = &self.dac {
             v.extend(DacStats::NAMES.into_iter().zip(d.values()));
+        }
+        if let Some(r) = &self.ratio {
+            v.extend(RatioStats::NAMES.into_iter().zip(r.values()));
         }
         v
     }
@@ -133,8 +139,12 @@ pub struct Learner {
     updates: u64,
     /// DAC's discriminator, critics and temperature (`None` for the other algorithms).
     dac: Option<DacState>,
+    /// The density-ratio discriminator of `disc_ratio` (`None` when off).
+    ratio: Option<RatioDisc>,
     #[serde(skip)]
     work: Option<Box<Work>>,
+    #[serde(skip)]
+    ratio_work: Option<Box<RatioWork>>,
     #[serde(skip)]
     dac_work: Option<Box<DacWork>>,
 }
@@ -168,6 +178,9 @@ impl Learner {
         let adam = |n: usize, lr: f64| Adam::new(n, lr, hp.adam_beta1, hp.adam_beta2, hp.adam_eps);
         let dac = (algo == Algo::Dac)
             .then(|| DacState::new(obs_dim, act_dim, hp, &hp.dac_params(), &mut rng));
+        let ratio = hp
+            .disc_ratio
+            .map(|p| RatioDisc::new(obs_dim, act_dim, hp, &p, &mut rng));
         Ok(Learner {
             algo,
             hp: hp.clone(),
@@ -185,7 +198,9 @@ impl Learner {
             rng,
             updates: 0,
             dac,
+            ratio,
             work: None,
+            ratio_work: None,
             dac_work: None,
         })
     }
@@ -211,6 +226,10 @@ impl Learner {
     /// DAC's discriminator, critics and temperature (`None` for the other algorithms).
     pub fn dac(&self) -> Option<&DacState> {
         self.dac.as_ref()
+    }
+    /// The density-ratio discriminator of `disc_ratio` (`None` when off).
+    pub fn ratio_disc(&self) -> Option<&RatioDisc> {
+        self.ratio.as_ref()
     }
     /// Mutable access to DAC's state (tests, surgery).
     pub fn dac_mut(&mut self) -> Option<&mut DacState> {
@@ -375,6 +394,9 @@ impl Learner {
         };
         let mut clock = Clock::start();
         let work = self.work.as_deref_mut().expect("built by compute");
+        if let (Some(r), Some(rw)) = (self.ratio.as_mut(), self.ratio_work.as_deref()) {
+            r.step(rw);
+        }
         if self.algo != Algo::Bc {
             self.nu_opt.step(&mut self.nu.data, &work.g_nu.data);
             if !self.nu_bn.is_empty() {
@@ -396,6 +418,11 @@ impl Learner {
             format!("parameter pi.{}", self.pi.net.tensor_name(i))
         })?;
         check_finite(&self.nu_bn, step, |_| "parameter nu.batch_norm".to_string())?;
+        if let Some(r) = &self.ratio {
+            check_finite(&r.net.data, step, |i| {
+                format!("parameter disc.{}", r.net.tensor_name(i))
+            })?;
+        }
         Ok(stats)
     }
 
@@ -528,6 +555,43 @@ impl Learner {
             for x in &mut w.gp_u {
                 *x = self.rng.random::<f32>();
             }
+            // disc_ratio: priors from the discriminator (its u drawn last).
+            let ratio_stats = match (&self.ratio, self.hp.disc_ratio) {
+                (Some(r), Some(p)) => {
+                    let rw = self.ratio_work.get_or_insert_with(Box::default);
+                    let st = r.compute(
+                        (batch.expert_s, batch.expert_a),
+                        (batch.rb_s, batch.rb_a),
+                        b,
+                        self.hp.alpha,
+                        &p,
+                        &mut self.rng,
+                        rw,
+                    );
+                    for (name, v) in [
+                        ("disc_loss", st.disc_loss),
+                        ("disc_gp", st.disc_gp),
+                        ("ratio_ess", st.ess),
+                    ] {
+                        if !v.is_finite() {
+                            return Err(CoreError::NonFinite {
+                                step,
+                                what: format!("loss term {name}"),
+                            });
+                        }
+                    }
+                    if let Some(g) = r.grad(rw) {
+                        check_finite(&g.data, step, |i| {
+                            format!("gradient of disc_loss wrt disc.{}", g.tensor_name(i))
+                        })?;
+                    }
+                    Some(st)
+                }
+                _ => None,
+            };
+            let prior = ratio_stats
+                .and(self.ratio_work.as_deref())
+                .map(|rw| &rw.prior[..]);
             let inp = Inputs {
                 expert_s: batch.expert_s,
                 expert_a: batch.expert_a,
@@ -540,6 +604,7 @@ impl Learner {
                 gp_u: &w.gp_u,
                 eps: std::array::from_fn(|k| &w.eps[SAMPLES[k] as usize][..]),
                 eps_tgt: &w.eps_tgt,
+                prior,
             };
             let bn_mode = self.hp.batch_norm;
             let use_bn = !self.nu_bn.is_empty();
@@ -626,7 +691,10 @@ impl Learner {
             check_finite(&gp.data, step, |i| {
                 format!("gradient of pi_loss wrt pi.{}", gp.tensor_name(i))
             })?;
-            Ok(stats_of(&terms))
+            Ok(UpdateStats {
+                ratio: ratio_stats,
+                ..stats_of(&terms)
+            })
         })();
         self.work = Some(work);
         out
@@ -646,6 +714,7 @@ fn stats_of(t: &Terms) -> UpdateStats {
         sd: t.sd.map(|x| x.map(|v| v as f32)),
         bc_loss: 0.0,
         dac: None,
+        ratio: None,
     }
 }
 

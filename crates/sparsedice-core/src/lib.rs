@@ -26,6 +26,7 @@ pub mod npz;
 pub mod optim;
 pub mod plan;
 pub mod prof;
+pub mod ratio;
 pub mod real;
 pub mod shard;
 pub mod sparsedice;
@@ -33,10 +34,12 @@ pub mod valuedice;
 
 pub use actor::Actor;
 pub use config::{
-    Algo, BatchNorm, BcLoss, ContrastActions, DacParams, GpOn, HyperParams, SparseDiceWeights,
+    Algo, BatchNorm, BcLoss, ContrastActions, DacParams, DiscRatioParams, GpOn, HyperParams,
+    SparseDiceWeights,
 };
 pub use dac::DacStats;
 pub use error::CoreError;
 pub use learner::{Batch, Learner, UpdateStats};
 pub use nn::Mlp;
 pub use plan::{SD_TERM_NAMES, Terms};
+pub use ratio::RatioStats;

@@ -61,6 +61,9 @@ pub struct Inputs<'a, T> {
     pub eps: [&'a [T]; 7],
     /// ε of π_t's sample (term 2).
     pub eps_tgt: &'a [T],
+    /// Per-row priors of the log-sum-exp term `[2B]` (expert rows, then replay rows), or
+    /// `None` for ValueDICE's constants (see [`crate::ratio`]).
+    pub prior: Option<&'a [T]>,
 }
 
 impl<'a, T> Inputs<'a, T> {
@@ -397,6 +400,7 @@ impl<T: Real> Shard<T> {
                 plan.gamma,
                 plan.alpha,
                 bt,
+                inp.prior.map(|p| (p, self.r0)),
                 [
                     vb(nb.e),
                     vb(nb.next_e),

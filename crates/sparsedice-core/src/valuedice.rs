@@ -39,7 +39,10 @@ pub fn diff<T: Real>(nu: T, nu_next: T, gamma: T) -> T {
     nu - gamma * nu_next
 }
 
-/// Values over the whole batch (`B` rows per slice, global order).
+/// Values over the whole batch (`B` rows per slice, global order). `prior`: per-row priors
+/// `[2B]` (expert rows, then replay rows; they sum to 1) in place of ValueDICE's constants
+/// `(1−α)/B`, `α/B` (see [`crate::ratio`]); rows with prior 0 drop out.
+#[allow(clippy::too_many_arguments)]
 pub fn values<T: Real>(
     ne: &[T],
     ne2: &[T],
@@ -48,21 +51,40 @@ pub fn values<T: Real>(
     nr2: &[T],
     gamma: f64,
     alpha: f64,
+    prior: Option<&[T]>,
 ) -> Dice<T> {
     let b = ne.len();
     let g = T::lit(gamma);
     let (pe, pr) = (T::lit((1.0 - alpha) / b as f64), T::lit(alpha / b as f64));
     let de = || ne.iter().zip(ne2).map(move |(&x, &y)| diff(x, y, g));
     let dr = || nr.iter().zip(nr2).map(move |(&x, &y)| diff(x, y, g));
-    let max = de()
-        .chain(dr())
-        .fold(T::lit(f64::NEG_INFINITY), |m, d| m.max(d));
     let (mut z, mut zd) = (T::lit(0.0), T::lit(0.0));
-    for (p, d) in de().map(|d| (pe, d)).chain(dr().map(|d| (pr, d))) {
-        let e = p * (d - max).exp();
-        z += e;
-        zd += e * d;
-    }
+    let max = match prior {
+        None => {
+            let max = de()
+                .chain(dr())
+                .fold(T::lit(f64::NEG_INFINITY), |m, d| m.max(d));
+            for (p, d) in de().map(|d| (pe, d)).chain(dr().map(|d| (pr, d))) {
+                let e = p * (d - max).exp();
+                z += e;
+                zd += e * d;
+            }
+            max
+        }
+        Some(p) => {
+            // Rows with no prior mass cannot set the shift (they could underflow the rest).
+            let rows = || de().chain(dr()).zip(p.iter().copied());
+            let max = rows()
+                .filter(|&(_, p)| p > T::lit(0.0))
+                .fold(T::lit(f64::NEG_INFINITY), |m, (d, _)| m.max(d));
+            for (d, p) in rows().filter(|&(_, p)| p > T::lit(0.0)) {
+                let e = p * (d - max).exp();
+                z += e;
+                zd += e * d;
+            }
+            max
+        }
+    };
     let inv_b = T::lit(1.0 / b as f64);
     let mean0 = n0.iter().fold(T::lit(0.0), |s, &x| s + x) * inv_b;
     let mean_dr = dr().fold(T::lit(0.0), |s, d| s + d) * inv_b;
@@ -87,6 +109,7 @@ pub fn upstream<T: Real>(
     gamma: f64,
     alpha: f64,
     b_total: usize,
+    prior: Option<(&[T], usize)>,
     nu: [&[T]; 5],
     up: [&mut [T]; 5],
 ) {
@@ -95,17 +118,28 @@ pub fn upstream<T: Real>(
     let g = T::lit(gamma);
     let bt = b_total as f64;
     let (pe, pr) = (T::lit((1.0 - alpha) / bt), T::lit(alpha / bt));
+    // Per-row priors (global slice, this shard's first row) or the constants.
+    let p_of = |half: usize, i: usize, c: T| match prior {
+        Some((p, r0)) => p[half * b_total + r0 + i],
+        None => c,
+    };
     let cnl = T::lit(c_nl);
     if c_nl != 0.0 {
         for i in 0..ne.len() {
-            let w = pe * (diff(ne[i], ne2[i], g) - dice.max).exp() / dice.z;
-            ue[i] += cnl * w;
-            ue2[i] -= cnl * g * w;
+            let p = p_of(0, i, pe);
+            if p > T::lit(0.0) {
+                let w = p * (diff(ne[i], ne2[i], g) - dice.max).exp() / dice.z;
+                ue[i] += cnl * w;
+                ue2[i] -= cnl * g * w;
+            }
         }
         for i in 0..nr.len() {
-            let w = pr * (diff(nr[i], nr2[i], g) - dice.max).exp() / dice.z;
-            ur[i] += cnl * w;
-            ur2[i] -= cnl * g * w;
+            let p = p_of(1, i, pr);
+            if p > T::lit(0.0) {
+                let w = p * (diff(nr[i], nr2[i], g) - dice.max).exp() / dice.z;
+                ur[i] += cnl * w;
+                ur2[i] -= cnl * g * w;
+            }
         }
     }
     if c_lin != 0.0 {

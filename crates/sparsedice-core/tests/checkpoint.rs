@@ -6,8 +6,14 @@ use support::*;
 
 #[test]
 fn resume_is_bit_exact() {
-    for algo in [Algo::Bc, Algo::ValueDice, Algo::SparseDice, Algo::Dac] {
-        let hp = hp();
+    let cases = [
+        (Algo::Bc, hp()),
+        (Algo::ValueDice, hp()),
+        (Algo::SparseDice, hp()),
+        (Algo::Dac, hp()),
+        (Algo::SparseDice, hp_ratio()),
+    ];
+    for (algo, hp) in cases {
         let mut straight = learner(algo, &hp, 5);
         train(&mut straight, 0, 9);
 

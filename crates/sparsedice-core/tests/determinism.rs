@@ -29,6 +29,33 @@ fn same_seed_same_bits_every_algo() {
 }
 
 #[test]
+fn disc_ratio_is_deterministic_and_trains_its_discriminator() {
+    for algo in [Algo::ValueDice, Algo::SparseDice] {
+        for threads in [1, 2] {
+            let on = sparsedice_core::HyperParams {
+                threads,
+                ..hp_ratio()
+            };
+            let mut a = learner(algo, &on, 42);
+            let d0 = a.ratio_disc().expect("disc").net.data.clone();
+            let mut b = learner(algo, &on, 42);
+            train(&mut a, 0, 10);
+            train(&mut b, 0, 10);
+            assert_eq!(params(&a), params(&b), "{algo:?} threads={threads}");
+            assert_ne!(a.ratio_disc().expect("disc").net.data, d0, "D must train");
+            // The ratio changes the run (same seed, option off).
+            let mut off = learner(algo, &sparsedice_core::HyperParams { threads, ..hp() }, 42);
+            train(&mut off, 0, 10);
+            assert_ne!(
+                a.nu().data,
+                off.nu().data,
+                "{algo:?}: disc_ratio had no effect"
+            );
+        }
+    }
+}
+
+#[test]
 fn training_moves_parameters_and_targets_lag() {
     let mut l = learner(Algo::SparseDice, &hp(), 1);
     let p0 = params(&l);

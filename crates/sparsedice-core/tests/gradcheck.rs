@@ -32,6 +32,8 @@ struct World {
     tgt_nu: Mlp<f64>,
     tgt_pi: Actor<f64>,
     data: Vec<Vec<f64>>,
+    /// Per-row priors of the log-sum-exp term (`disc_ratio`), or ValueDICE's constants.
+    prior: Option<Vec<f64>>,
 }
 
 fn normal(rng: &mut Pcg64, n: usize, scale: f64) -> Vec<f64> {
@@ -85,6 +87,7 @@ fn world(seed: u64) -> World {
         tgt_nu,
         tgt_pi,
         data,
+        prior: None,
     }
 }
 
@@ -102,6 +105,7 @@ fn inputs(w: &World) -> Inputs<'_, f64> {
         eps: std::array::from_fn(|k| &d[8 + k][..]),
         eps_tgt: &d[15],
         gp_u: &d[16],
+        prior: w.prior.as_deref(),
     }
 }
 
@@ -151,7 +155,10 @@ fn values(w: &World, plan: &Plan) -> Vec<(String, f64)> {
 }
 
 fn check_config(name: &str, plan: Plan, seed: u64) {
-    let mut w = world(seed);
+    check_world(name, plan, world(seed));
+}
+
+fn check_world(name: &str, plan: Plan, mut w: World) {
     // analytic gradients, one coefficient set at a time
     let mut e = Engine::<f64>::new(plan.clone(), B, 1);
     let mut analytic: Vec<(String, Mlp<f64>)> = Vec::new();
@@ -302,6 +309,37 @@ fn state_slope_penalty() {
             "{name}: penalty inactive: {ss:?}"
         );
         check_config(name, p, seed);
+    }
+}
+
+#[test]
+fn disc_ratio_priors() {
+    // Expert pairs replaced (λ = 1: their priors 0) or partly replaced (λ = 0.6) by replay pairs
+    // weighted by a density ratio; ValueDICE and SparseDice. The priors are data.
+    for (name, sigmoid, weight, seed) in [
+        ("disc-ratio valuedice λ=1", false, 1.0, 31),
+        ("disc-ratio sparsedice λ=1", true, 1.0, 32),
+        ("disc-ratio valuedice λ=0.6", false, 0.6, 33),
+    ] {
+        let w = if sigmoid { SD_W } else { [0.0; 7] };
+        let mut wd = world(seed);
+        let mut rng = Pcg64::seed_from_u64(seed + 100);
+        let logits = normal(&mut rng, B, 1.5);
+        let mut prior = vec![0.0; 2 * B];
+        let ess = sparsedice_core::ratio::priors(&logits, 0.1, weight, &mut prior);
+        assert!(ess < 1.0 && ess > 1.0 / B as f64, "{name}: ess {ess}");
+        assert!((prior.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        let p = plan(sigmoid, w, false);
+        let base = values(&wd, &p);
+        wd.prior = Some(prior);
+        let with = values(&wd, &p);
+        let get = |v: &[(String, f64)], k: &str| v.iter().find(|(n, _)| n == k).map(|x| x.1);
+        assert_ne!(
+            get(&base, "dice_nonlinear"),
+            get(&with, "dice_nonlinear"),
+            "{name}: the priors must change the term"
+        );
+        check_world(name, p, wd);
     }
 }
 

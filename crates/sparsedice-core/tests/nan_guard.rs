@@ -100,6 +100,76 @@ fn bad_hyper_parameters_are_named() {
 }
 
 #[test]
+fn disc_ratio_options_are_validated() {
+    let with = |r: sparsedice_core::DiscRatioParams| sparsedice_core::HyperParams {
+        disc_ratio: Some(r),
+        ..hp()
+    };
+    let base = sparsedice_core::DiscRatioParams::default();
+    for (bad, field) in [
+        (
+            with(sparsedice_core::DiscRatioParams {
+                weight: 1.5,
+                ..base
+            }),
+            "disc_ratio.weight",
+        ),
+        (
+            with(sparsedice_core::DiscRatioParams {
+                disc_lr: -1.0,
+                ..base
+            }),
+            "disc_ratio.disc_lr",
+        ),
+        (
+            with(sparsedice_core::DiscRatioParams {
+                disc_hidden: 0,
+                ..base
+            }),
+            "disc_ratio.disc_hidden",
+        ),
+    ] {
+        let err = sparsedice_core::Learner::new(Algo::SparseDice, S, A, &bad, 0).expect_err(field);
+        assert!(
+            matches!(err, CoreError::Config { field: f, .. } if f == field),
+            "{err}"
+        );
+    }
+    for algo in [Algo::Bc, Algo::Dac] {
+        let err = sparsedice_core::Learner::new(algo, S, A, &with(base), 0).expect_err("algo");
+        assert!(
+            matches!(
+                err,
+                CoreError::Config {
+                    field: "disc_ratio",
+                    ..
+                }
+            ),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn disc_ratio_failure_leaves_the_discriminator_unchanged() {
+    let mut l = learner(Algo::SparseDice, &hp_ratio(), 4);
+    train(&mut l, 0, 3);
+    let before = params(&l);
+    // A non-finite ν parameter fails the update after the discriminator's gradient was taken.
+    l.nets_mut().0.data[0] = f32::NAN;
+    let mut nan_before = params(&l);
+    let d = Data::new(7);
+    assert!(l.update(&d.batch()).is_err());
+    let after = params(&l);
+    assert_eq!(
+        after,
+        std::mem::take(&mut nan_before),
+        "a failed update changed the learner"
+    );
+    assert_ne!(after, before);
+}
+
+#[test]
 fn nan_hidden_weight_shows_up_in_the_gradient_penalty() {
     // relu(NaN) = 0 in the forward pass, so a NaN first-layer weight leaves ν finite; the
     // input gradient (∂ν/∂x uses W0 directly) is NaN, and the GP term names it.

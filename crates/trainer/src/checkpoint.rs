@@ -3,7 +3,7 @@
 //! loop RNG, counters, normalization, the training env's exact snapshot, the interval
 //! accumulators of the next metrics row, and the metrics file length.
 //!
-//! File layout: magic `SDCKPT04` (the last two digits are the layout version), payload length (u64 LE), sha256 of the payload, bincode
+//! File layout: magic `SDCKPT05` (the last two digits are the layout version), payload length (u64 LE), sha256 of the payload, bincode
 //! payload. Written atomically (temp, fsync, rename, fsync dir).
 
 use crate::atomic;
@@ -16,7 +16,7 @@ use sha2::{Digest, Sha256};
 use sparsedice_core::Learner;
 use std::path::Path;
 
-const MAGIC: &[u8; 8] = b"SDCKPT04";
+const MAGIC: &[u8; 8] = b"SDCKPT05";
 
 /// Counters and accumulators of the training loop.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

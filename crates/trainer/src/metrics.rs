@@ -28,7 +28,7 @@ pub const COLUMNS: [&str; 14] = [
 /// (one row per evaluation, like metrics.csv); a term the algorithm does not compute is empty.
 /// Spelled out (a stable file format) rather than built from `UpdateStats::named()` and
 /// `SD_TERM_NAMES`; a unit test pins the two lists to each other.
-pub const LOSS_COLUMNS: [&str; 28] = [
+pub const LOSS_COLUMNS: [&str; 29] = [
     "env_step",
     "update",
     "nu_loss",
@@ -57,6 +57,7 @@ pub const LOSS_COLUMNS: [&str; 28] = [
     "alpha",
     "alpha_loss",
     "entropy",
+    "ratio_ess",
 ];
 
 /// Columns that depend on the machine's speed, not on the run.

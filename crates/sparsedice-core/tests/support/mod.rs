@@ -102,7 +102,22 @@ pub fn params(l: &Learner) -> Vec<u32> {
         v.extend(nets.iter().flat_map(|m| m.data.iter().map(|x| x.to_bits())));
         v.push(d.log_alpha.to_bits());
     }
+    if let Some(r) = l.ratio_disc() {
+        v.extend(r.net.data.iter().map(|x| x.to_bits()));
+    }
     v
+}
+
+/// `hp()` with `disc_ratio` on (λ = 0.7, a small discriminator).
+pub fn hp_ratio() -> HyperParams {
+    HyperParams {
+        disc_ratio: Some(sparsedice_core::DiscRatioParams {
+            weight: 0.7,
+            disc_hidden: 6,
+            ..Default::default()
+        }),
+        ..hp()
+    }
 }
 
 pub fn train(l: &mut Learner, from: u64, n: u64) {
