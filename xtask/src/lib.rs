@@ -4,3 +4,4 @@
 pub mod bindings;
 pub mod fetch;
 pub mod plot;
+pub mod table;

@@ -6,6 +6,8 @@
 //!   bindings with bindgen (needs libclang: Debian `libclang1-14 libclang-common-14-dev`).
 //! - `plot LABEL=DIR[,DIR]... [--x update|env_step] [--expert R] [--title T] --out FILE.svg`:
 //!   learning curves from run directories (see `xtask::plot`).
+//! - `table LABEL=DIR[,DIR]... --expert R [--last N]`: a Markdown comparison table over seeds
+//!   (see `xtask::table`).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -54,6 +56,20 @@ enum Task {
         title: String,
         #[arg(long, value_name = "FILE")]
         out: PathBuf,
+    },
+    /// A Markdown table, one row per series of run directories (seeds): the mean of each
+    /// seed's last N evaluations, mean ± std over seeds, % of the expert, the first env step
+    /// where the mean curve reaches 80% of the expert, the lowest late evaluation, wall time.
+    Table {
+        /// LABEL=DIR[,DIR...] (repeatable).
+        #[arg(required = true, value_name = "LABEL=DIRS")]
+        series: Vec<String>,
+        /// The expert's return.
+        #[arg(long, value_name = "RETURN")]
+        expert: f64,
+        /// Evaluations averaged per seed.
+        #[arg(long, default_value_t = 5)]
+        last: usize,
     },
     /// Regenerate crates/mujoco-sys/src/bindings.rs from MuJoCo's headers (bindgen + libclang).
     GenBindings {
@@ -147,6 +163,26 @@ fn main() -> ExitCode {
             title,
             out,
         } => plot(&series, &x, expert, &title, &out),
+        Task::Table {
+            series,
+            expert,
+            last,
+        } => {
+            let rows: Result<Vec<_>, _> = series
+                .iter()
+                .map(|s| xtask::table::load_row(s, expert, last))
+                .collect();
+            match rows {
+                Ok(rows) => {
+                    print!("{}", xtask::table::render(&rows, expert, last));
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Task::GenBindings {
             header_dir,
             out,

@@ -1,0 +1,190 @@
+//! `cargo xtask table`: one Markdown row per series (`LABEL=DIR[,DIR…]`, one directory per
+//! seed) with the numbers a comparison of methods reports: the mean of each seed's last N
+//! evaluations, their mean ± std over seeds (population std), the share of the expert's
+//! return, the first env step at which the mean curve reaches 80% of the expert, the lowest
+//! evaluation of any seed in the second half of the runs (does a seed collapse late?), and the
+//! mean wall time.
+
+use crate::plot::{PlotError, combine, read_curve};
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// The row of one series.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    pub label: String,
+    /// Per seed: the mean of its last `last` evaluations.
+    pub last_means: Vec<f64>,
+    /// Env steps every run reached.
+    pub env_steps: f64,
+    /// First env step (shared by all runs) where the mean curve is ≥ 80% of `expert`.
+    pub first_80: Option<f64>,
+    /// Lowest evaluation of any run at env steps ≥ half its last env step.
+    pub late_min: f64,
+    pub wall_min: f64,
+}
+
+impl Row {
+    pub fn mean(&self) -> f64 {
+        self.last_means.iter().sum::<f64>() / self.last_means.len() as f64
+    }
+    pub fn std(&self) -> f64 {
+        let m = self.mean();
+        let v = self
+            .last_means
+            .iter()
+            .map(|x| (x - m) * (x - m))
+            .sum::<f64>()
+            / self.last_means.len() as f64;
+        v.sqrt()
+    }
+}
+
+fn wall_minutes(metrics: &Path) -> Result<f64, PlotError> {
+    let curve = read_curve(metrics, "env_step")?;
+    let text = std::fs::read_to_string(metrics).map_err(|source| PlotError::Io {
+        path: metrics.to_path_buf(),
+        source,
+    })?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = header.iter().position(|h| *h == "wall_s");
+    let last = lines.last().unwrap_or_default();
+    let wall = col
+        .and_then(|c| last.split(',').nth(c))
+        .and_then(|v| v.parse::<f64>().ok())
+        .ok_or_else(|| PlotError::Csv {
+            path: metrics.to_path_buf(),
+            message: format!("no wall_s in the last row ({} rows)", curve.len()),
+        })?;
+    Ok(wall / 60.0)
+}
+
+/// Reads one `LABEL=DIR[,DIR…]` series.
+pub fn load_row(spec: &str, expert: f64, last: usize) -> Result<Row, PlotError> {
+    let (label, dirs) = spec
+        .split_once('=')
+        .filter(|(l, d)| !l.is_empty() && !d.is_empty())
+        .ok_or_else(|| PlotError::Spec(spec.to_string()))?;
+    let mut curves = Vec::new();
+    let mut walls = Vec::new();
+    for d in dirs.split(',') {
+        let m = Path::new(d).join("metrics.csv");
+        curves.push(read_curve(&m, "env_step")?);
+        walls.push(wall_minutes(&m)?);
+    }
+    let last_means = curves
+        .iter()
+        .map(|c| {
+            let tail = &c[c.len().saturating_sub(last.max(1))..];
+            tail.iter().map(|p| p.1).sum::<f64>() / tail.len().max(1) as f64
+        })
+        .collect();
+    let env_steps = curves
+        .iter()
+        .map(|c| c.last().map_or(0.0, |p| p.0))
+        .fold(f64::INFINITY, f64::min);
+    let first_80 = combine(&curves)
+        .into_iter()
+        .find(|p| p.1 >= 0.8 * expert)
+        .map(|p| p.0);
+    let late_min = curves
+        .iter()
+        .flat_map(|c| {
+            let end = c.last().map_or(0.0, |p| p.0);
+            c.iter().filter(move |p| p.0 >= end / 2.0).map(|p| p.1)
+        })
+        .fold(f64::INFINITY, f64::min);
+    Ok(Row {
+        label: label.to_string(),
+        last_means,
+        env_steps,
+        first_80,
+        late_min,
+        wall_min: walls.iter().sum::<f64>() / walls.len() as f64,
+    })
+}
+
+/// The Markdown table of `rows`.
+pub fn render(rows: &[Row], expert: f64, last: usize) -> String {
+    let mut s = format!(
+        "| method | seeds | env steps | last {last} (mean ± std; per seed) | % of expert | \
+         80% first at | lowest late eval | wall min |\n|---|---|---|---|---|---|---|---|\n"
+    );
+    for r in rows {
+        let per: Vec<String> = r.last_means.iter().map(|x| format!("{x:.0}")).collect();
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.0} ± {:.0} ({}) | {:.0}% | {} | {:.0} | {:.0} |",
+            r.label,
+            r.last_means.len(),
+            r.env_steps,
+            r.mean(),
+            r.std(),
+            per.join(", "),
+            100.0 * r.mean() / expert,
+            r.first_80.map_or("–".to_string(), |x| format!("{x}")),
+            r.late_min,
+            r.wall_min
+        );
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(dir: &Path, rows: &[(u64, f64, f64)]) {
+        std::fs::create_dir_all(dir).unwrap();
+        let mut s = String::from("env_step,update,eval_return_mean,wall_s\n");
+        for (t, r, w) in rows {
+            s += &format!("{t},{},{r},{w}\n", t * 5);
+        }
+        std::fs::write(dir.join("metrics.csv"), s).unwrap();
+    }
+
+    #[test]
+    fn a_two_seed_row() {
+        let tmp = std::env::temp_dir().join(format!("xtask-table-{}", std::process::id()));
+        let (a, b) = (tmp.join("a"), tmp.join("b"));
+        run(
+            &a,
+            &[
+                (0, 10.0, 0.0),
+                (100, 50.0, 60.0),
+                (200, 90.0, 120.0),
+                (300, 70.0, 180.0),
+            ],
+        );
+        run(
+            &b,
+            &[
+                (0, 10.0, 0.0),
+                (100, 70.0, 60.0),
+                (200, 90.0, 120.0),
+                (300, 30.0, 240.0),
+            ],
+        );
+        let spec = format!("x={},{}", a.display(), b.display());
+        let r = load_row(&spec, 100.0, 2).unwrap();
+        assert_eq!(r.last_means, vec![80.0, 60.0]);
+        assert_eq!(r.mean(), 70.0);
+        assert_eq!(r.std(), 10.0);
+        // Mean curve: 10, 60, 90, 50 → first ≥ 80 at 200.
+        assert_eq!(r.first_80, Some(200.0));
+        // Second half (t ≥ 150): 90, 70, 90, 30.
+        assert_eq!(r.late_min, 30.0);
+        assert_eq!(r.wall_min, 3.5);
+        let t = render(&[r], 100.0, 2);
+        assert!(
+            t.contains("| x | 2 | 300 | 70 ± 10 (80, 60) | 70% | 200 | 30 | 4 |"),
+            "{t}"
+        );
+        assert!(matches!(
+            load_row("nolabel", 1.0, 1),
+            Err(PlotError::Spec(_))
+        ));
+        std::fs::remove_dir_all(&tmp).unwrap();
+    }
+}
