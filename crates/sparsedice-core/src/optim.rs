@@ -37,30 +37,39 @@ impl Adam {
 
     pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
         self.t += 1;
-        let t = self.t as i32;
-        let lr_t =
-            (self.lr * (1.0 - self.beta2.powi(t)).sqrt() / (1.0 - self.beta1.powi(t))) as f32;
-        let (b1, b2, eps) = (self.beta1 as f32, self.beta2 as f32, self.eps as f32);
-        for (((p, &g), m), v) in params
-            .iter_mut()
-            .zip(grad)
-            .zip(&mut self.m)
-            .zip(&mut self.v)
-        {
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
-            *p -= lr_t * *m / (v.sqrt() + eps);
-        }
+        let h = (self.lr, self.beta1, self.beta2, self.eps);
+        adam_update(h, self.t, params, grad, &mut self.m, &mut self.v);
+    }
+}
+
+/// The element-wise part of [`Adam::step`] at step `t` (already counted, ≥ 1), generic so the
+/// f64 reference checks run the same arithmetic: `(lr, β1, β2, ε) = hyper`.
+pub fn adam_update<T: Real>(
+    (lr, beta1, beta2, eps): (f64, f64, f64, f64),
+    t: u64,
+    params: &mut [T],
+    grad: &[T],
+    m: &mut [T],
+    v: &mut [T],
+) {
+    let t = t as i32;
+    let lr_t = T::lit(lr * (1.0 - beta2.powi(t)).sqrt() / (1.0 - beta1.powi(t)));
+    let (b1, b2, eps) = (T::lit(beta1), T::lit(beta2), T::lit(eps));
+    let one = T::lit(1.0);
+    for (((p, &g), m), v) in params.iter_mut().zip(grad).zip(m).zip(v) {
+        *m = b1 * *m + (one - b1) * g;
+        *v = b2 * *v + (one - b2) * g * g;
+        *p -= lr_t * *m / (v.sqrt() + eps);
     }
 }
 
 /// Polyak averaging `θ_t ← τ θ + (1 − τ) θ_t` (τ = 1 is a hard copy).
-pub fn polyak(target: &mut [f32], source: &[f32], tau: f64) {
+pub fn polyak<T: Real>(target: &mut [T], source: &[T], tau: f64) {
     if tau >= 1.0 {
         target.copy_from_slice(source);
         return;
     }
-    let (tau, keep) = (tau as f32, (1.0 - tau) as f32);
+    let (tau, keep) = (T::lit(tau), T::lit(1.0 - tau));
     for (t, &s) in target.iter_mut().zip(source) {
         *t = tau * s + keep * *t;
     }
