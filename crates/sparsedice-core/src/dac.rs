@@ -129,6 +129,20 @@ pub struct DiscWork<T> {
     d_delta2: Vec<T>,
 }
 
+impl<T: Real> DiscWork<T> {
+    /// After [`disc_loss_grad`] on `n` rows: the logits of the expert rows and of the policy
+    /// rows (`n` each).
+    pub fn logits(&self, n: usize) -> (&[T], &[T]) {
+        (&self.out[..n], &self.out[n..2 * n])
+    }
+
+    /// After [`disc_loss_grad`] on `n` rows of width `d0`: the penalty's interpolates `x̂` and
+    /// `∇ₓD(x̂)`, both `[n, d0]`.
+    pub fn gp_rows(&self, n: usize, d0: usize) -> (&[T], &[T]) {
+        (&self.x[2 * n * d0..3 * n * d0], &self.g[..n * d0])
+    }
+}
+
 /// Discriminator loss values.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DiscLoss<T> {
@@ -758,6 +772,17 @@ struct Knobs<'a> {
     step: u64,
 }
 
+/// The noise of one update when it is given rather than drawn ([`DacState::update_with_noise`],
+/// e.g. a reference case's): `u` one interpolation weight per discriminator row, `eps_next`
+/// (`a′ ~ π(·|s′)`, the critics' target) and `eps` (`a ~ π(·|s)`, the actor and temperature)
+/// `[M, A]` over the SAC rows.
+#[derive(Clone, Copy, Debug)]
+pub struct DacNoise<'a> {
+    pub u: &'a [f32],
+    pub eps_next: &'a [f32],
+    pub eps: &'a [f32],
+}
+
 /// One DAC batch: the discriminator's expert and policy rows, and the SAC rows.
 #[derive(Clone, Copy, Debug)]
 pub struct DacBatch<'a> {
@@ -845,9 +870,80 @@ impl DacState {
         disc_forward(&self.disc, &w.x, n, &mut w.h1, &mut w.h2, out);
     }
 
+    /// The optimisers of the discriminator, the two critics and log α (e.g. to load a
+    /// reference case's Adam state).
+    pub fn optimizers(&self) -> (&Adam, &[Adam; 2], &Adam) {
+        (&self.disc_opt, &self.q_opt, &self.alpha_opt)
+    }
+
+    /// Mutable [`DacState::optimizers`].
+    pub fn optimizers_mut(&mut self) -> (&mut Adam, &mut [Adam; 2], &mut Adam) {
+        (&mut self.disc_opt, &mut self.q_opt, &mut self.alpha_opt)
+    }
+
     /// Steps 1–5 (module docs). On `Err` nothing of DAC, the actor or its optimiser has
     /// changed, except for a non-finite parameter found after the steps.
     pub fn update(
+        &mut self,
+        ctx: DacCtx<'_>,
+        batch: &DacBatch<'_>,
+        work: &mut DacWork,
+    ) -> Result<DacStats, CoreError> {
+        let ad = ctx.actor.act_dim;
+        let n = batch.expert_a.len() / ad;
+        let m = batch.sac_a.len() / ad;
+        // Noise, in a fixed order: the GP's u, then ε of a′ ~ π(s′), then ε of a ~ π(s).
+        work.u.resize(n, 0.0);
+        for x in &mut work.u {
+            *x = ctx.rng.random::<f32>();
+        }
+        for buf in [&mut work.eps_next, &mut work.eps] {
+            buf.resize(m * ad, 0.0);
+            for x in buf.iter_mut() {
+                *x = ctx.rng.sample(StandardNormal);
+            }
+        }
+        self.update_drawn(ctx, batch, work)
+    }
+
+    /// [`DacState::update`] with the noise given instead of drawn (`ctx.rng` is not used):
+    /// the same steps on the same buffers, for the reference cases (`dac-probe`).
+    pub fn update_with_noise(
+        &mut self,
+        ctx: DacCtx<'_>,
+        batch: &DacBatch<'_>,
+        noise: &DacNoise<'_>,
+        work: &mut DacWork,
+    ) -> Result<DacStats, CoreError> {
+        let ad = ctx.actor.act_dim;
+        let (n, m) = (batch.expert_a.len() / ad, batch.sac_a.len() / ad);
+        for (field, got, expected) in [
+            ("noise.u", noise.u.len(), n),
+            ("noise.eps_next", noise.eps_next.len(), m * ad),
+            ("noise.eps", noise.eps.len(), m * ad),
+        ] {
+            if got != expected {
+                return Err(CoreError::BatchShape {
+                    field,
+                    got,
+                    expected,
+                    why: "one u per discriminator row, one ε per SAC action entry".into(),
+                });
+            }
+        }
+        for (dst, src) in [
+            (&mut work.u, noise.u),
+            (&mut work.eps_next, noise.eps_next),
+            (&mut work.eps, noise.eps),
+        ] {
+            dst.clear();
+            dst.extend_from_slice(src);
+        }
+        self.update_drawn(ctx, batch, work)
+    }
+
+    /// Steps 1–5 with the noise already in `work` (`u`, `eps_next`, `eps`).
+    fn update_drawn(
         &mut self,
         ctx: DacCtx<'_>,
         batch: &DacBatch<'_>,
@@ -860,7 +956,7 @@ impl DacState {
             orth_weight,
             actor,
             actor_opt,
-            rng,
+            rng: _,
             step,
         } = ctx;
         let knobs = Knobs {
@@ -873,18 +969,6 @@ impl DacState {
         let (sd, ad) = (actor.obs_dim(), actor.act_dim);
         let d0 = sd + ad;
         let n = batch.expert_a.len() / ad;
-        let m = batch.sac_a.len() / ad;
-        // Noise, in a fixed order: the GP's u, then ε of a′ ~ π(s′), then ε of a ~ π(s).
-        work.u.resize(n, 0.0);
-        for x in &mut work.u {
-            *x = rng.random::<f32>();
-        }
-        for buf in [&mut work.eps_next, &mut work.eps] {
-            buf.resize(m * ad, 0.0);
-            for x in buf.iter_mut() {
-                *x = rng.sample(StandardNormal);
-            }
-        }
         match work.backup.as_deref_mut() {
             Some(b) if b.disc.dims == self.disc.dims && b.q[0].dims == self.q[0].dims => {
                 self.copy_into(b)
