@@ -17,6 +17,7 @@ pub mod bn;
 pub mod case;
 pub mod config;
 pub mod dac;
+pub mod dac_case;
 pub mod engine;
 pub mod error;
 pub mod learner;
