@@ -768,7 +768,13 @@ fn write_meta(dir: &RunDir, cfg: &Config, env: &dyn Env, expert: &ExpertData) ->
 fn note_session(dir: &RunDir, env_step: u64) -> Result<()> {
     if let Some(mut meta) = dir.read_json("meta.json")? {
         if let Some(list) = meta.get_mut("sessions").and_then(|s| s.as_array_mut()) {
-            list.push(json!({ "started_unix": rundir::unix_time(), "from_env_step": env_step }));
+            // Which build resumed it, and how (a run may span binaries and budgets).
+            list.push(json!({
+                "started_unix": rundir::unix_time(),
+                "from_env_step": env_step,
+                "git_revision": rundir::GIT_REVISION,
+                "command_line": std::env::args().collect::<Vec<_>>(),
+            }));
         }
         dir.write_json("meta.json", &meta)?;
     }
