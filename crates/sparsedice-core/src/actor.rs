@@ -30,6 +30,50 @@ impl<T: Real> Actor<T> {
         self.net.dims[0]
     }
 
+    /// Checks a deserialized actor (policy file, checkpoint) before it is run: a trunk
+    /// `obs_dim → H → H → 2·act_dim` with output bias, `act_dim` matching, parameters of the
+    /// right count, and a log-std range `log_std_min < log_std_max` (both finite). `hidden`
+    /// None accepts any width in `1..=MAX_HIDDEN` (a policy file does not record it).
+    pub fn check_shape(
+        &self,
+        what: &str,
+        obs_dim: usize,
+        act_dim: usize,
+        hidden: Option<usize>,
+    ) -> Result<(), crate::CoreError> {
+        let bad = |why: String| {
+            Err(crate::CoreError::Shape {
+                what: what.to_string(),
+                why,
+            })
+        };
+        if self.act_dim != act_dim {
+            return bad(format!("act_dim {}, expected {act_dim}", self.act_dim));
+        }
+        let h = hidden.unwrap_or(self.net.dims[1]);
+        if h == 0 || h > crate::MAX_HIDDEN {
+            return bad(format!(
+                "hidden width {h} is outside 1..={}",
+                crate::MAX_HIDDEN
+            ));
+        }
+        let Some(out) = act_dim.checked_mul(2) else {
+            return bad(format!("act_dim {act_dim} overflows"));
+        };
+        self.net
+            .check_shape(&format!("{what} network"), [obs_dim, h, h, out], true)?;
+        if !(self.log_std_min.is_finite()
+            && self.log_std_max.is_finite()
+            && self.log_std_min < self.log_std_max)
+        {
+            return bad(format!(
+                "log-std range [{}, {}] is not a finite interval",
+                self.log_std_min, self.log_std_max
+            ));
+        }
+        Ok(())
+    }
+
     /// `log σ` from the raw trunk output `r`.
     #[inline]
     pub fn log_std(&self, r: T) -> T {

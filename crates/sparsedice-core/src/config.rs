@@ -141,6 +141,11 @@ pub enum BatchNorm {
     Output,
 }
 
+/// Widest hidden layer accepted (`hidden`, `dac.disc_hidden`): a `[4096, 4096]` f32 kernel is
+/// 64 MiB, and a learner holds about ten of them (networks, targets, Adam moments,
+/// gradients). The bound keeps a typo (or a corrupt checkpoint) from asking for terabytes.
+pub const MAX_HIDDEN: usize = 4096;
+
 /// DAC's own hyper-parameters (`learner.dac`; only valid with `algo: dac`). The actor uses
 /// `pi_lr`, the critics `hidden`, and both `gamma`, `tau`, `orth_weight` and Adam's betas.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -220,8 +225,11 @@ impl DacParams {
         {
             return bad("dac.target_entropy", format!("must be finite, got {t}"));
         }
-        if self.disc_hidden == 0 {
-            return bad("dac.disc_hidden", "must be ≥ 1".into());
+        if self.disc_hidden == 0 || self.disc_hidden > MAX_HIDDEN {
+            return bad(
+                "dac.disc_hidden",
+                format!("must be in 1..={MAX_HIDDEN}, got {}", self.disc_hidden),
+            );
         }
         if let Some(f) = self.sac_expert_fraction
             && !(0.0..=1.0).contains(&f)
@@ -408,8 +416,11 @@ impl HyperParams {
         if !(self.tau > 0.0 && self.tau <= 1.0) {
             return bad("tau", format!("must be in (0, 1], got {}", self.tau));
         }
-        if self.hidden == 0 {
-            return bad("hidden", "must be ≥ 1".into());
+        if self.hidden == 0 || self.hidden > MAX_HIDDEN {
+            return bad(
+                "hidden",
+                format!("must be in 1..={MAX_HIDDEN}, got {}", self.hidden),
+            );
         }
         if self.log_std_min >= self.log_std_max {
             return bad("log_std_min", "must be below log_std_max".into());

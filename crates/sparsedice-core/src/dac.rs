@@ -798,6 +798,40 @@ impl DacState {
         }
     }
 
+    /// Checks deserialized DAC state against the shapes [`DacState::new`] builds.
+    pub fn check_shape(
+        &self,
+        obs_dim: usize,
+        act_dim: usize,
+        hp: &HyperParams,
+        p: &DacParams,
+    ) -> Result<(), CoreError> {
+        if self.critic_steps > crate::learner::MAX_COUNT {
+            return Err(CoreError::Shape {
+                what: "dac".into(),
+                why: format!("critic step count {} is too large", self.critic_steps),
+            });
+        }
+        let d0 = obs_dim + act_dim;
+        self.disc.check_shape(
+            "dac discriminator",
+            [d0, p.disc_hidden, p.disc_hidden, 1],
+            true,
+        )?;
+        self.disc_opt
+            .check_len("dac discriminator optimizer", self.disc.data.len())?;
+        for k in 0..2 {
+            let dims = [d0, hp.hidden, hp.hidden, 1];
+            self.q[k].check_shape(&format!("dac critic {}", k + 1), dims, true)?;
+            self.tgt_q[k].check_shape(&format!("dac target critic {}", k + 1), dims, true)?;
+            self.q_opt[k].check_len(
+                &format!("dac critic {} optimizer", k + 1),
+                self.q[k].data.len(),
+            )?;
+        }
+        self.alpha_opt.check_len("dac temperature optimizer", 1)
+    }
+
     pub fn alpha(&self) -> f32 {
         self.log_alpha.exp()
     }
@@ -998,7 +1032,7 @@ impl DacState {
         for k in 0..2 {
             self.q_opt[k].step(&mut self.q[k].data, &g_q[k].data);
         }
-        self.critic_steps += 1;
+        self.critic_steps = self.critic_steps.saturating_add(1);
 
         // 4. Actor and temperature, every `actor_update_freq` critic steps.
         if self.critic_steps.is_multiple_of(p.actor_update_freq as u64) {

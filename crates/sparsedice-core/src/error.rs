@@ -16,6 +16,10 @@ pub enum CoreError {
     /// A loss term, gradient or parameter became NaN/∞ in update `step` (1-based).
     #[error("non-finite {what} in update {step}")]
     NonFinite { step: u64, what: String },
+    /// A deserialized network, optimizer or learner does not have the shape its
+    /// configuration implies (a corrupt or hand-edited checkpoint or policy file).
+    #[error("{what}: {why}")]
+    Shape { what: String, why: String },
     #[error("{path}: {why}")]
     Npz { path: String, why: String },
 }

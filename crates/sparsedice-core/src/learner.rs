@@ -113,6 +113,10 @@ struct Work {
     prof: Prof,
 }
 
+/// Largest update or step count a deserialized learner may hold (2^53: exact in f64, far
+/// past any run, and far from overflowing).
+pub const MAX_COUNT: u64 = 1 << 53;
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Learner {
     algo: Algo,
@@ -188,6 +192,66 @@ impl Learner {
             work: None,
             dac_work: None,
         })
+    }
+
+    /// Checks a deserialized learner (a checkpoint) before it is used: valid hyper-parameters
+    /// and every network, target, optimizer and batch-norm vector of the shape
+    /// [`Learner::new`] builds for its algorithm and dims. A corrupt or hand-edited checkpoint
+    /// fails here with a [`CoreError::Shape`] naming the part, instead of panicking later.
+    pub fn validate(&self) -> Result<(), CoreError> {
+        self.hp.validate_for(self.algo)?;
+        let (s, a, h) = (self.obs_dim, self.act_dim, self.hp.hidden);
+        if s == 0 || a == 0 || s > 1 << 20 || a > 1 << 20 {
+            return Err(CoreError::Shape {
+                what: "learner".into(),
+                why: format!("obs_dim/act_dim {s}/{a}"),
+            });
+        }
+        if self.updates > MAX_COUNT {
+            return Err(CoreError::Shape {
+                what: "learner".into(),
+                why: format!("update count {} is past {MAX_COUNT}", self.updates),
+            });
+        }
+        let nu_dims = [s + a, h, h, 1];
+        self.nu.check_shape("nu", nu_dims, false)?;
+        self.tgt_nu.check_shape("target nu", nu_dims, false)?;
+        self.nu_opt.check_len("nu optimizer", self.nu.data.len())?;
+        self.pi.check_shape("actor", s, a, Some(h))?;
+        self.tgt_pi.check_shape("target actor", s, a, Some(h))?;
+        self.pi_opt
+            .check_len("actor optimizer", self.pi.net.data.len())?;
+        let bn_len = bn::n_layers(self.hp.batch_norm) * 2 * h;
+        for (what, v) in [
+            ("nu batch norm", &self.nu_bn),
+            ("target nu batch norm", &self.tgt_nu_bn),
+        ] {
+            if v.len() != bn_len {
+                return Err(CoreError::Shape {
+                    what: what.into(),
+                    why: format!("{} values, expected {bn_len}", v.len()),
+                });
+            }
+        }
+        self.nu_bn_opt
+            .check_len("nu batch-norm optimizer", bn_len)?;
+        match (&self.dac, self.algo) {
+            (Some(d), Algo::Dac) => d.check_shape(s, a, &self.hp, &self.hp.dac_params()),
+            (None, Algo::Dac) => Err(CoreError::Shape {
+                what: "learner".into(),
+                why: "algo dac without DAC state".into(),
+            }),
+            (Some(_), algo) => Err(CoreError::Shape {
+                what: "learner".into(),
+                why: format!("DAC state in a {} learner", algo.name()),
+            }),
+            (None, _) => Ok(()),
+        }
+    }
+
+    /// Observation width (with the absorbing indicator) and action width.
+    pub fn dims(&self) -> (usize, usize) {
+        (self.obs_dim, self.act_dim)
     }
 
     pub fn algo(&self) -> Algo {
@@ -353,7 +417,7 @@ impl Learner {
     /// except for a non-finite *parameter* after the Adam step, which leaves the stepped state.
     pub fn update(&mut self, batch: &Batch) -> Result<UpdateStats, CoreError> {
         let b = self.check_batch(batch)?;
-        let step = self.updates + 1;
+        let step = self.updates.saturating_add(1);
         let rng_before = self.rng.clone();
         let result = match self.algo {
             Algo::Bc => self.compute_bc(batch, b, step),

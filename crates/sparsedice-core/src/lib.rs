@@ -33,7 +33,8 @@ pub mod valuedice;
 
 pub use actor::Actor;
 pub use config::{
-    Algo, BatchNorm, BcLoss, ContrastActions, DacParams, GpOn, HyperParams, SparseDiceWeights,
+    Algo, BatchNorm, BcLoss, ContrastActions, DacParams, GpOn, HyperParams, MAX_HIDDEN,
+    SparseDiceWeights,
 };
 pub use dac::DacStats;
 pub use error::CoreError;

@@ -86,6 +86,45 @@ impl<T: Real> Mlp<T> {
     pub fn b_mut(&mut self, l: usize) -> &mut [T] {
         self.tensor_mut(2 * l + 1)
     }
+    /// Checks a deserialized network (a checkpoint or a policy file) against the shape its
+    /// owner expects, before anything indexes into it: `dims`, the output bias and a `data`
+    /// length equal to the tensors' total (overflow-checked). `what` names it in the error.
+    pub fn check_shape(
+        &self,
+        what: &str,
+        dims: [usize; 4],
+        out_bias: bool,
+    ) -> Result<(), crate::CoreError> {
+        let bad = |why: String| {
+            Err(crate::CoreError::Shape {
+                what: what.to_string(),
+                why,
+            })
+        };
+        if self.dims != dims || self.out_bias != out_bias {
+            return bad(format!(
+                "dims {:?} (output bias {}), expected {dims:?} (output bias {out_bias})",
+                self.dims, self.out_bias
+            ));
+        }
+        let d = dims;
+        let len = [
+            d[0].checked_mul(d[1]),
+            Some(d[1]),
+            d[1].checked_mul(d[2]),
+            Some(d[2]),
+            d[2].checked_mul(d[3]),
+            Some(if out_bias { d[3] } else { 0 }),
+        ]
+        .into_iter()
+        .try_fold(0usize, |acc, n| n.and_then(|n| acc.checked_add(n)));
+        match len {
+            Some(n) if n == self.data.len() => Ok(()),
+            Some(n) => bad(format!("{} parameters, expected {n}", self.data.len())),
+            None => bad(format!("dims {dims:?} overflow")),
+        }
+    }
+
     /// Number of parameter tensors (5 without output bias, 6 with).
     pub fn n_tensors(&self) -> usize {
         if self.out_bias { 6 } else { 5 }

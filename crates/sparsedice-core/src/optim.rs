@@ -35,9 +35,34 @@ impl Adam {
         }
     }
 
+    /// Checks a deserialized optimizer: both moments hold `n` values and the step count is
+    /// one [`Adam::step`] can continue from (at most `i32::MAX`, the exponent of its bias
+    /// correction).
+    pub fn check_len(&self, what: &str, n: usize) -> Result<(), crate::CoreError> {
+        if self.t > i32::MAX as u64 {
+            return Err(crate::CoreError::Shape {
+                what: what.to_string(),
+                why: format!("Adam step count {} is past {}", self.t, i32::MAX),
+            });
+        }
+        if self.m.len() != n || self.v.len() != n {
+            return Err(crate::CoreError::Shape {
+                what: what.to_string(),
+                why: format!(
+                    "Adam moments hold {} and {} values, the parameters {n}",
+                    self.m.len(),
+                    self.v.len()
+                ),
+            });
+        }
+        Ok(())
+    }
+
     pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
-        self.t += 1;
-        let t = self.t as i32;
+        // Saturating: a count past i32::MAX (never reached by training; only a corrupt
+        // checkpoint holds one) must not overflow.
+        self.t = self.t.saturating_add(1);
+        let t = i32::try_from(self.t).unwrap_or(i32::MAX);
         let lr_t =
             (self.lr * (1.0 - self.beta2.powi(t)).sqrt() / (1.0 - self.beta1.powi(t))) as f32;
         let (b1, b2, eps) = (self.beta1 as f32, self.beta2 as f32, self.eps as f32);
