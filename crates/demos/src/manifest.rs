@@ -54,9 +54,34 @@ impl Manifest {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Self::default()),
             Err(e) => return Err(io_err(&path, e)),
         };
-        serde_json::from_str(&text).map_err(|e| {
-            DemoError::Manifest(format!("{}: not a valid manifest: {e}", path.display()))
-        })
+        Self::parse(&text, &path)
+    }
+
+    /// Parses a manifest's text (`path` only names it in errors) and checks every entry's
+    /// sha256 is 64 lower-case hex digits.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, DemoError> {
+        let m: Manifest = serde_json::from_str(text).map_err(|e| {
+            DemoError::Manifest(format!(
+                "{}: not a valid manifest: {e} (delete it and run `cargo xtask fetch-demos` again)",
+                path.display()
+            ))
+        })?;
+        for (name, entry) in &m.files {
+            let hex = entry.sha256.len() == 64
+                && entry
+                    .sha256
+                    .bytes()
+                    .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b));
+            if !hex {
+                return Err(DemoError::Manifest(format!(
+                    "{}: entry `{name}`: sha256 `{}` is not 64 lower-case hex digits \
+                     (delete the manifest and run `cargo xtask fetch-demos` again)",
+                    path.display(),
+                    entry.sha256.chars().take(80).collect::<String>()
+                )));
+            }
+        }
+        Ok(m)
     }
 
     /// Writes `dir/manifest.json` atomically (temporary file, fsync, rename).

@@ -14,6 +14,9 @@ use std::path::Path;
 use crate::error::io_err;
 use crate::{DemoError, End, EnvSpec, Trajectory};
 
+/// Deflate's largest expansion (258-byte matches from 2-bit codes: about 1032 to 1).
+const MAX_DEFLATE_RATIO: u64 = 1032;
+
 /// Element types accepted in a file.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Elem {
@@ -235,11 +238,40 @@ fn read_array<R: Read + Seek>(
     }
     let mut bytes = Vec::new();
     {
-        let mut f = zip
+        let f = zip
             .by_name(&entry)
             .map_err(|e| bad(path, name, format!("cannot open the zip entry: {e}")))?;
-        f.read_to_end(&mut bytes)
+        // The declared size is untrusted: deflate expands at most ~1032:1, so an entry that
+        // claims more than that of its compressed bytes is corrupt (a zip bomb), and the read
+        // below stops one byte past the declared size either way (the zip crate also checks).
+        let (size, packed) = (f.size(), f.compressed_size());
+        if size
+            > packed
+                .saturating_mul(MAX_DEFLATE_RATIO)
+                .saturating_add(1024)
+        {
+            return Err(bad(
+                path,
+                name,
+                format!(
+                    "the entry claims {size} bytes from {packed} compressed bytes, more than \
+                     deflate can produce (corrupt file)"
+                ),
+            ));
+        }
+        f.take(size.saturating_add(1))
+            .read_to_end(&mut bytes)
             .map_err(|e| bad(path, name, format!("corrupt or truncated data: {e}")))?;
+        if bytes.len() as u64 != size {
+            return Err(bad(
+                path,
+                name,
+                format!(
+                    "the entry holds {} bytes, its header says {size} (corrupt file)",
+                    bytes.len()
+                ),
+            ));
+        }
     }
     decode_npy(&bytes, flags).map_err(|reason| bad(path, name, reason))
 }
