@@ -8,6 +8,7 @@
 
 use crate::atomic;
 use crate::error::{Result, TrainError};
+use crate::metrics::LOSS_COLUMNS;
 use crate::replay::ReplayBuffer;
 use envs::EnvSnapshot;
 use rand_pcg::Pcg64;
@@ -65,26 +66,90 @@ pub struct Checkpoint {
     pub losses_len: u64,
 }
 
-impl Checkpoint {
-    pub fn save(&self, path: &Path) -> Result<()> {
+/// The same fields as [`Checkpoint`], borrowed: serialized, it is byte for byte the
+/// checkpoint's bincode payload, so a checkpoint is written without first copying the learner
+/// and the replay buffer.
+#[derive(Serialize)]
+pub(crate) struct CheckpointRef<'a> {
+    pub config_yaml: &'a str,
+    pub demos_sha256: &'a str,
+    pub normalizer_shift: &'a [f32],
+    pub normalizer_scale: &'a [f32],
+    pub learner: &'a Learner,
+    pub replay: &'a ReplayBuffer,
+    pub rng: &'a Pcg64,
+    pub env: Option<EnvSnapshot>,
+    pub state: &'a LoopState,
+    pub metrics_len: u64,
+    pub losses_len: u64,
+}
+
+/// What to do about a checkpoint that cannot be used.
+const FIX: &str = "restore it from a copy, or delete it (or choose another run_dir) to \
+                   restart the run from the beginning";
+
+/// bincode as `bincode::serialize` writes it (fixed-width integers), reading at most `limit`
+/// bytes and nothing after the value: a length field that claims more than the payload holds
+/// is an error, not an allocation.
+fn bincode_options(limit: u64) -> impl bincode::Options {
+    use bincode::Options;
+    bincode::DefaultOptions::new()
+        .with_fixint_encoding()
+        .with_limit(limit)
+        .reject_trailing_bytes()
+}
+
+impl CheckpointRef<'_> {
+    pub(crate) fn save(&self, path: &Path) -> Result<()> {
         let payload = bincode::serialize(self).map_err(|e| TrainError::Checkpoint {
             path: path.to_path_buf(),
             message: format!("serialize: {e}"),
         })?;
-        let mut bytes = Vec::with_capacity(payload.len() + 48);
-        bytes.extend_from_slice(MAGIC);
-        bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        bytes.extend_from_slice(&Sha256::digest(&payload));
-        bytes.extend_from_slice(&payload);
-        atomic::write(path, &bytes)
+        let mut header = Vec::with_capacity(48);
+        header.extend_from_slice(MAGIC);
+        header.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        header.extend_from_slice(&Sha256::digest(&payload));
+        atomic::write_parts(path, &[&header, &payload])
+    }
+}
+
+impl Checkpoint {
+    fn as_ref(&self) -> CheckpointRef<'_> {
+        CheckpointRef {
+            config_yaml: &self.config_yaml,
+            demos_sha256: &self.demos_sha256,
+            normalizer_shift: &self.normalizer_shift,
+            normalizer_scale: &self.normalizer_scale,
+            learner: &self.learner,
+            replay: &self.replay,
+            rng: &self.rng,
+            env: self.env.clone(),
+            state: &self.state,
+            metrics_len: self.metrics_len,
+            losses_len: self.losses_len,
+        }
     }
 
+    /// Write atomically (temporary file, fsync, rename, fsync of the directory).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        self.as_ref().save(path)
+    }
+
+    /// Read and check a checkpoint file (see [`Checkpoint::from_bytes`]).
     pub fn load(path: &Path) -> Result<Checkpoint> {
+        let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
+        Checkpoint::from_bytes(&bytes, path)
+    }
+
+    /// Parse a checkpoint's bytes (`path` only names it in errors): magic and layout version,
+    /// payload length, sha256, then the bincode payload (bounded by its own length), then
+    /// [`Checkpoint::validate`]. Any failure is a [`TrainError::Checkpoint`] saying what is
+    /// wrong and what to do; nothing here panics or allocates more than the file's size.
+    pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Checkpoint> {
         let bad = |message: String| TrainError::Checkpoint {
             path: path.to_path_buf(),
             message,
         };
-        let bytes = std::fs::read(path).map_err(|e| TrainError::io(path, e))?;
         if bytes.len() >= 8 && bytes[..6] == MAGIC[..6] && bytes[..8] != MAGIC[..] {
             return Err(bad(format!(
                 "written by another checkpoint layout ({}; this build reads {}): \
@@ -94,9 +159,10 @@ impl Checkpoint {
             )));
         }
         if bytes.len() < 48 || &bytes[..8] != MAGIC {
-            return Err(bad(
-                "not a sparsedice checkpoint (bad magic or too short)".into()
-            ));
+            return Err(bad(format!(
+                "not a sparsedice checkpoint (bad magic or too short: {} bytes); {FIX}",
+                bytes.len()
+            )));
         }
         let mut len = [0u8; 8];
         len.copy_from_slice(&bytes[8..16]);
@@ -104,14 +170,101 @@ impl Checkpoint {
         let payload = &bytes[48..];
         if payload.len() as u64 != len {
             return Err(bad(format!(
-                "truncated: payload has {} of {len} bytes",
+                "truncated or padded: the payload has {} bytes, the header says {len}; {FIX}",
                 payload.len()
             )));
         }
         if Sha256::digest(payload).as_slice() != &bytes[16..48] {
-            return Err(bad("checksum mismatch (corrupted file)".into()));
+            return Err(bad(format!("checksum mismatch (corrupted file); {FIX}")));
         }
-        bincode::deserialize(payload).map_err(|e| bad(format!("deserialize: {e}")))
+        use bincode::Options;
+        let ck: Checkpoint = bincode_options(len)
+            .deserialize(payload)
+            .map_err(|e| bad(format!("deserialize: {e}; {FIX}")))?;
+        ck.validate()
+            .map_err(|e| bad(format!("inconsistent contents: {e}; {FIX}")))?;
+        Ok(ck)
+    }
+
+    /// Internal consistency: the learner's networks and optimizers have the shapes its
+    /// config implies, and the replay buffer, the current observation, the loss accumulators
+    /// and the normalization agree with its dims.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        self.learner
+            .validate()
+            .map_err(|e| format!("learner: {e}"))?;
+        let (s, a) = self.learner.dims();
+        self.replay
+            .check()
+            .map_err(|e| format!("replay buffer: {e}"))?;
+        if (self.replay.obs_dim(), self.replay.act_dim()) != (s, a) {
+            return Err(format!(
+                "replay buffer: dims {}/{}, the learner's {s}/{a}",
+                self.replay.obs_dim(),
+                self.replay.act_dim()
+            ));
+        }
+        if self.state.obs.len() != s {
+            return Err(format!(
+                "state.obs has {} values, obs_dim is {s}",
+                self.state.obs.len()
+            ));
+        }
+        let st = &self.state;
+        let counters = [
+            ("env_step", st.env_step),
+            ("episodes", st.episodes),
+            ("episode_step", st.episode_step),
+            ("interval_updates", st.interval_updates),
+            ("train_episodes_in_interval", st.train_episodes_in_interval),
+            ("env_warnings", st.env_warnings),
+        ];
+        for (name, v) in counters
+            .into_iter()
+            .chain(st.loss_counts.iter().map(|&c| ("loss_counts", c)))
+        {
+            if v > sparsedice_core::learner::MAX_COUNT {
+                return Err(format!("state.{name} is {v}, past any run"));
+            }
+        }
+        if !(st.wall_s.is_finite() && st.wall_s >= 0.0) {
+            return Err(format!("state.wall_s is {}", st.wall_s));
+        }
+        let n = LOSS_COLUMNS.len() - 2;
+        if self.state.loss_sums.len() != n || self.state.loss_counts.len() != n {
+            return Err(format!(
+                "loss accumulators have {}/{} entries, expected {n}",
+                self.state.loss_sums.len(),
+                self.state.loss_counts.len()
+            ));
+        }
+        let online = self.learner.algo() != sparsedice_core::Algo::Bc;
+        if online != self.env.is_some() {
+            return Err(format!(
+                "an env snapshot is {} for algo {}",
+                if online { "missing" } else { "present" },
+                crate::config::algo_name(self.learner.algo())
+            ));
+        }
+        // Every env step stored a row; updates sample from them (an empty buffer cannot be
+        // sampled).
+        let cap = self.replay.capacity().map_or(u64::MAX, |c| c as u64);
+        if online && (self.replay.len() as u64) < self.state.env_step.min(cap) {
+            return Err(format!(
+                "replay buffer has {} rows after {} env steps",
+                self.replay.len(),
+                self.state.env_step
+            ));
+        }
+        if self.normalizer_shift.len() + 1 != s || self.normalizer_scale.len() + 1 != s {
+            return Err(format!(
+                "normalizer has {}/{} entries, expected {}",
+                self.normalizer_shift.len(),
+                self.normalizer_scale.len(),
+                s - 1
+            ));
+        }
+        Ok(())
     }
 }
 

@@ -247,6 +247,11 @@ impl Default for Config {
     }
 }
 
+/// Largest `batch_size` accepted (the batch buffers are allocated from it at start).
+pub const MAX_BATCH: usize = 1 << 16;
+/// Largest `eval_episodes` accepted.
+pub const MAX_EVAL_EPISODES: usize = 100_000;
+
 /// Strip a `-vN` suffix: `Hopper-v4` -> `Hopper`.
 pub fn env_base_name(env: &str) -> &str {
     match env.rsplit_once("-v") {
@@ -276,14 +281,24 @@ impl Config {
     /// `sampler.t=100`, `learner.weights.bc=0`, `seed=3`. The file is parsed first on its own,
     /// so its errors keep their line and column.
     pub fn load_with_overrides(path: &Path, overrides: &[String]) -> Result<Config> {
-        let cfg = Config::load(path)?;
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+        Config::from_yaml_with_overrides(&text, &path.display().to_string(), overrides)
+    }
+
+    /// [`Config::from_yaml`] of `text` with `KEY=VALUE` overrides applied (as
+    /// [`Config::load_with_overrides`]); `origin` names the source in errors.
+    pub fn from_yaml_with_overrides(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Config> {
+        let cfg = Config::from_yaml(text, origin)?;
         if overrides.is_empty() {
             return Ok(cfg);
         }
-        let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
         let mut root: serde_norway::Value =
-            serde_norway::from_str(&text).map_err(|e| TrainError::Config {
-                path: path.display().to_string(),
+            serde_norway::from_str(text).map_err(|e| TrainError::Config {
+                path: origin.to_string(),
                 message: yaml_message(&e),
             })?;
         if root.is_null() {
@@ -293,11 +308,7 @@ impl Config {
             apply_override(&mut root, ov)?;
         }
         let cfg: Config = serde_norway::from_value(root).map_err(|e| TrainError::Config {
-            path: format!(
-                "{} with --set {}",
-                path.display(),
-                overrides.join(" --set ")
-            ),
+            path: format!("{origin} with --set {}", overrides.join(" --set ")),
             message: e.to_string(),
         })?;
         cfg.validate()?;
@@ -346,8 +357,11 @@ impl Config {
         if self.max_env_steps == 0 {
             return bad("max_env_steps", "must be at least 1".into());
         }
-        if self.batch_size == 0 {
-            return bad("batch_size", "must be at least 1".into());
+        if self.batch_size == 0 || self.batch_size > MAX_BATCH {
+            return bad(
+                "batch_size",
+                format!("must be in 1..={MAX_BATCH}, got {}", self.batch_size),
+            );
         }
         if self.eval_interval == 0 {
             return bad("eval_interval", "must be at least 1".into());
@@ -361,8 +375,14 @@ impl Config {
                 ),
             );
         }
-        if self.eval_episodes == 0 {
-            return bad("eval_episodes", "must be at least 1".into());
+        if self.eval_episodes == 0 || self.eval_episodes > MAX_EVAL_EPISODES {
+            return bad(
+                "eval_episodes",
+                format!(
+                    "must be in 1..={MAX_EVAL_EPISODES}, got {}",
+                    self.eval_episodes
+                ),
+            );
         }
         if !(self.action_noise.is_finite() && self.action_noise >= 0.0) {
             return bad(

@@ -12,6 +12,9 @@ pub mod exit_code {
     pub const USAGE: i32 = 2;
     /// The learner or the environment produced NaN/inf; the last good checkpoint is kept.
     pub const DIVERGED: i32 = 3;
+    /// A write failed for lack of space (ENOSPC, EDQUOT, or EFBIG past a file-size limit). The
+    /// previous checkpoint is intact; free space and rerun the same command to resume.
+    pub const STORAGE: i32 = 4;
     /// Stopped by SIGINT/SIGTERM (or the `--stop-after-env-steps` hook) after writing a
     /// checkpoint; rerunning the same command resumes.
     pub const INTERRUPTED: i32 = 130;
@@ -50,6 +53,19 @@ pub enum TrainError {
     #[error("run directory {path}: {message}")]
     RunDir { path: PathBuf, message: String },
     #[error(
+        "{}: {source}: out of storage space (free disk space, or raise the quota or file-size \
+         limit, then rerun the same command to resume; {checkpoint})",
+        path.display()
+    )]
+    StorageFull {
+        /// The file whose write failed.
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+        /// What a resume starts from, e.g. "checkpoint.bin at env step 200 is intact".
+        checkpoint: String,
+    },
+    #[error(
         "diverged at env step {env_step}, update {update}: {message} \
          (last good checkpoint: {last_checkpoint})"
     )]
@@ -73,9 +89,28 @@ impl TrainError {
     pub fn exit_code(&self) -> i32 {
         match self {
             TrainError::Diverged { .. } => exit_code::DIVERGED,
+            TrainError::StorageFull { .. } => exit_code::STORAGE,
+            TrainError::Io { source, .. } if is_out_of_space(source) => exit_code::STORAGE,
             _ => exit_code::ERROR,
+        }
+    }
+
+    /// An I/O error that means the disk (quota, file-size limit) is full: the file and the error.
+    pub fn out_of_space(&self) -> Option<(&std::path::Path, &std::io::Error)> {
+        match self {
+            TrainError::Io { path, source } if is_out_of_space(source) => Some((path, source)),
+            _ => None,
         }
     }
 }
 
 pub type Result<T, E = TrainError> = std::result::Result<T, E>;
+
+/// ENOSPC (no space left on the device), EDQUOT (quota exceeded) or EFBIG (past the file-size
+/// limit, RLIMIT_FSIZE, with SIGXFSZ ignored).
+pub fn is_out_of_space(e: &std::io::Error) -> bool {
+    matches!(
+        e.raw_os_error(),
+        Some(libc::ENOSPC | libc::EDQUOT | libc::EFBIG)
+    ) || e.kind() == std::io::ErrorKind::StorageFull
+}

@@ -18,6 +18,7 @@ pub mod config;
 mod count;
 pub mod error;
 pub mod expert;
+mod failpoint;
 pub mod metrics;
 pub mod policy;
 pub mod registry;

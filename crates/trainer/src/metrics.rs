@@ -3,6 +3,7 @@
 //! deterministic given the config: a resumed run writes the same bytes.
 
 use crate::error::{Result, TrainError};
+use crate::failpoint;
 use std::fs::{File, OpenOptions};
 use std::io::{Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -203,19 +204,24 @@ impl MetricsWriter {
         self.write_line(&row.to_csv())
     }
 
+    /// Append one line. A failed or torn append (a crash, a full disk) leaves bytes past the
+    /// last checkpoint's recorded length, which a resume cuts off.
     pub fn write_line(&mut self, line: &str) -> Result<()> {
-        self.file
-            .write_all(line.as_bytes())
-            .map_err(|e| TrainError::io(&self.path, e))?;
+        let io = |e| TrainError::io(&self.path, e);
+        let (a, b) = line.as_bytes().split_at(line.len() / 2);
+        self.file.write_all(a).map_err(io)?;
+        failpoint::hit("append.partial", &self.path).map_err(io)?;
+        self.file.write_all(b).map_err(io)?;
+        failpoint::hit("append.done", &self.path).map_err(io)?;
         self.len += line.len() as u64;
         Ok(())
     }
 
     /// Make the rows durable; returns the length a checkpoint should record.
     pub fn sync(&mut self) -> Result<u64> {
-        self.file
-            .sync_data()
-            .map_err(|e| TrainError::io(&self.path, e))?;
+        let io = |e| TrainError::io(&self.path, e);
+        failpoint::hit("append.sync", &self.path).map_err(io)?;
+        self.file.sync_data().map_err(io)?;
         Ok(self.len)
     }
 }
@@ -223,6 +229,11 @@ impl MetricsWriter {
 /// Parse a metrics file into (header, rows of fields); for tests and tools.
 pub fn read(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
     let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+    Ok(parse(&text))
+}
+
+/// [`read`] of a metrics file's text.
+pub fn parse(text: &str) -> (Vec<String>, Vec<Vec<String>>) {
     let mut lines = text.lines();
     let header = lines
         .next()
@@ -233,7 +244,7 @@ pub fn read(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
     let rows = lines
         .map(|l| l.split(',').map(String::from).collect())
         .collect();
-    Ok((header, rows))
+    (header, rows)
 }
 
 #[cfg(test)]

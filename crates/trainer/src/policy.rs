@@ -48,7 +48,14 @@ impl PolicyFile {
 
     pub fn load(path: &Path) -> Result<PolicyFile> {
         let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
-        let p: PolicyFile = serde_json::from_str(&text).map_err(|e| TrainError::Policy {
+        PolicyFile::from_json(&text, path)
+    }
+
+    /// Parse and check a policy file's text (`path` only names it in errors): the format
+    /// version, the normalizer's length and the actor's shapes (`obs_dim + 1 → H → H →
+    /// 2·act_dim`), so that a file that loads can be rolled out without panicking.
+    pub fn from_json(text: &str, path: &Path) -> Result<PolicyFile> {
+        let p: PolicyFile = serde_json::from_str(text).map_err(|e| TrainError::Policy {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
@@ -68,6 +75,17 @@ impl PolicyFile {
                 ),
             });
         }
+        let obs_in = p.obs_dim.checked_add(1).unwrap_or(0);
+        p.actor
+            .check_shape("actor", obs_in, p.act_dim, None)
+            .map_err(|e| TrainError::Policy {
+                path: path.to_path_buf(),
+                message: format!(
+                    "{e} (obs_dim {} + the absorbing indicator, act_dim {}); the file is \
+                     corrupt or was edited by hand: use an intact copy",
+                    p.obs_dim, p.act_dim
+                ),
+            })?;
         Ok(p)
     }
 }
@@ -150,8 +168,9 @@ pub fn evaluate(
     let mut act = vec![0.0f32; ad];
     let mut env_act = vec![0.0f64; ad];
     let mut out = Rollouts {
-        returns: Vec::with_capacity(episodes),
-        lengths: Vec::with_capacity(episodes),
+        // Not `episodes` itself: a count from the command line is no allocation size.
+        returns: Vec::with_capacity(episodes.min(1024)),
+        lengths: Vec::with_capacity(episodes.min(1024)),
         warnings: 0,
     };
     let mut step = envs::Step::default();

@@ -52,6 +52,43 @@ impl ReplayBuffer {
         self.act_dim
     }
 
+    /// Capacity in transitions (None: unbounded).
+    pub fn capacity(&self) -> Option<usize> {
+        self.capacity
+    }
+
+    /// Internal consistency of a deserialized buffer (a checkpoint): nonzero dims, arrays
+    /// holding exactly `len` rows, `len` within the capacity, the ring position inside the
+    /// filled part. Anything that would make [`ReplayBuffer::push`] or
+    /// [`ReplayBuffer::sample`] index out of bounds is refused here.
+    pub fn check(&self) -> Result<(), String> {
+        let (od, ad, n) = (self.obs_dim, self.act_dim, self.len);
+        if od == 0 || ad == 0 {
+            return Err(format!("dims {od}/{ad}"));
+        }
+        for (name, v, d) in [("s", &self.s, od), ("a", &self.a, ad), ("s2", &self.s2, od)] {
+            if n.checked_mul(d) != Some(v.len()) {
+                return Err(format!(
+                    "`{name}` holds {} values, {n} rows of {d} need {}",
+                    v.len(),
+                    n.saturating_mul(d)
+                ));
+            }
+        }
+        match self.capacity {
+            Some(0) => Err("capacity 0".into()),
+            Some(c) if n > c => Err(format!("{n} rows, more than its capacity {c}")),
+            Some(c) if n == c && self.next >= n => {
+                Err(format!("ring position {} outside {n} rows", self.next))
+            }
+            _ if self.capacity != Some(n) && self.next != 0 => Err(format!(
+                "ring position {} in a buffer that is not full",
+                self.next
+            )),
+            _ => Ok(()),
+        }
+    }
+
     /// Add one transition (s, a, s'); overwrites the oldest once at capacity.
     pub fn push(&mut self, s: &[f32], a: &[f32], s2: &[f32]) {
         debug_assert_eq!(s.len(), self.obs_dim);

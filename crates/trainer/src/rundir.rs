@@ -33,14 +33,67 @@ pub const RESUME_FREE_KEYS: [&str; 7] = [
 
 pub struct RunDir {
     pub path: PathBuf,
+    /// The open `.lock` file while [`RunDir::lock`] holds it (released on drop or death).
+    lock: Option<std::fs::File>,
 }
+
+/// The lock file inside a run directory.
+pub const LOCK_FILE: &str = ".lock";
 
 impl RunDir {
     pub fn create(path: &Path) -> Result<RunDir> {
         std::fs::create_dir_all(path).map_err(|e| TrainError::io(path, e))?;
-        Ok(RunDir {
+        Ok(RunDir::at(path))
+    }
+
+    /// An existing (or not yet existing) run directory, for reading.
+    pub fn at(path: &Path) -> RunDir {
+        RunDir {
             path: path.to_path_buf(),
-        })
+            lock: None,
+        }
+    }
+
+    /// Take the directory's exclusive lock (`flock` on `.lock`), so that two trainers never
+    /// write one run directory; the kernel releases it when the process exits or is killed.
+    /// Then remove the temporary files a killed writer left (`.<name>.tmp-<pid>`), here and in
+    /// `policies/`. On a filesystem without `flock` (ENOLCK, EOPNOTSUPP) the run goes on
+    /// unlocked and the temporary files stay.
+    pub fn lock(&mut self) -> Result<()> {
+        use std::os::fd::AsRawFd;
+        let path = self.file(LOCK_FILE);
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(|e| TrainError::io(&path, e))?;
+        // SAFETY: flock(2) on a file descriptor we own for the call's duration.
+        let rc = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+        if rc != 0 {
+            let e = std::io::Error::last_os_error();
+            if matches!(
+                e.raw_os_error(),
+                Some(libc::ENOLCK | libc::EOPNOTSUPP | libc::ENOSYS)
+            ) {
+                // A filesystem without locks (some network mounts): train unlocked, and leave
+                // temporary files alone (another writer could be mid-write).
+                return Ok(());
+            }
+            if e.raw_os_error() == Some(libc::EWOULDBLOCK) {
+                return Err(TrainError::RunDir {
+                    path: self.path.clone(),
+                    message: "is in use by another trainer process (it holds .lock); wait for \
+                              it to finish or stop it, or choose another run_dir"
+                        .into(),
+                });
+            }
+            return Err(TrainError::io(&path, e));
+        }
+        self.lock = Some(file);
+        atomic::remove_stale_temps(&self.path)?;
+        atomic::remove_stale_temps(&self.file("policies"))?;
+        Ok(())
     }
 
     pub fn file(&self, name: &str) -> PathBuf {

@@ -39,7 +39,21 @@ fn column(header: &[String], name: &str, path: &Path) -> Result<usize> {
 /// Summarizes `run_dir`, averaging the last `last` (≥ 1) evaluations for `last_mean`.
 pub fn summarize(run_dir: &Path, last: usize) -> Result<RunSummary> {
     let path = run_dir.join("metrics.csv");
-    let (header, rows) = metrics::read(&path)?;
+    let text = std::fs::read_to_string(&path).map_err(|e| TrainError::io(&path, e))?;
+    let status = RunDir::at(run_dir).read_json("status.json")?;
+    summarize_text(run_dir, &text, status.as_ref(), last)
+}
+
+/// [`summarize`] from the text of `metrics.csv` and the parsed `status.json` (if any);
+/// `run_dir` names the run and the files in errors.
+pub fn summarize_text(
+    run_dir: &Path,
+    metrics_csv: &str,
+    status: Option<&serde_json::Value>,
+    last: usize,
+) -> Result<RunSummary> {
+    let path = run_dir.join("metrics.csv");
+    let (header, rows) = metrics::parse(metrics_csv);
     let col = |name| column(&header, name, &path);
     let (step, upd, mean, std) = (
         col("env_step")?,
@@ -93,11 +107,7 @@ pub fn summarize(run_dir: &Path, last: usize) -> Result<RunSummary> {
         .copied()
         .unwrap_or(evals[0]);
     let speeds: Vec<f64> = evals.iter().map(|e| e.4).filter(|&u| u > 0.0).collect();
-    let dir = RunDir {
-        path: run_dir.to_path_buf(),
-    };
-    let state = dir
-        .read_json("status.json")?
+    let state = status
         .and_then(|s| s["state"].as_str().map(String::from))
         .unwrap_or_else(|| "unknown".into());
     Ok(RunSummary {

@@ -43,6 +43,9 @@ impl Job {
     }
 }
 
+/// Most runs one sweep may have.
+pub const MAX_RUNS: usize = 10_000;
+
 /// Parses one `--grid KEY=V1,V2,...`.
 pub fn parse_grid(arg: &str) -> Result<(String, Vec<String>)> {
     let bad = |message: String| TrainError::Invalid {
@@ -63,6 +66,29 @@ pub fn parse_grid(arg: &str) -> Result<(String, Vec<String>)> {
 
 /// Every run of the sweep, resolved and validated (a bad key or value fails here, naming it).
 pub fn jobs(spec: &SweepSpec) -> Result<Vec<Job>> {
+    // Count before building: a few long grids multiply into more runs than memory holds.
+    let runs = spec
+        .grid
+        .iter()
+        .map(|(_, v)| v.len())
+        .chain([spec.seeds.len().max(1)])
+        .try_fold(1usize, usize::checked_mul)
+        .filter(|&n| n <= MAX_RUNS);
+    if runs.is_none() {
+        let sizes: Vec<String> = spec
+            .grid
+            .iter()
+            .map(|(k, v)| format!("{k}: {}", v.len()))
+            .collect();
+        return Err(TrainError::Invalid {
+            key: "--grid",
+            message: format!(
+                "the grid ({}) times {} seeds is more than {MAX_RUNS} runs; split the sweep",
+                sizes.join(", "),
+                spec.seeds.len().max(1)
+            ),
+        });
+    }
     let mut combos: Vec<Vec<String>> = vec![vec![]];
     for (key, values) in &spec.grid {
         combos = combos

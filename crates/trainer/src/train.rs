@@ -16,10 +16,11 @@
 //! ```
 //! `bc` runs the same schedule without touching the env or the replay buffer.
 
-use crate::checkpoint::{Checkpoint, LoopState};
+use crate::checkpoint::{Checkpoint, CheckpointRef, LoopState};
 use crate::config::{Config, Exploration, algo_name};
-use crate::error::{Result, TrainError};
+use crate::error::{Result, TrainError, is_out_of_space};
 use crate::expert::{self, BatchBuffers, ExpertData, encode_obs};
+use crate::failpoint;
 use crate::metrics::{LOSS_COLUMNS, MetricsWriter, Row};
 use crate::policy::{self, PolicyFile, Rollouts};
 use crate::registry::EnvRegistry;
@@ -76,6 +77,10 @@ pub enum Outcome {
 /// Loop-RNG stream, kept apart from the learner's and the samplers' (which use `seed`).
 const LOOP_STREAM: u64 = 0x5EED_1007;
 
+/// Replay rows reserved up front at most (the buffer grows past this if the run needs it): a
+/// huge `max_env_steps` must not turn into one huge allocation at start.
+const MAX_RESERVE_ROWS: u64 = 1 << 21;
+
 /// A metrics row waiting for its evaluation (running on the second core).
 struct PendingEval<'s> {
     row: Row,
@@ -116,16 +121,18 @@ impl Run {
         let metrics_len = self.metrics.sync()?;
         let losses_len = self.losses.sync()?;
         self.state.wall_s = self.wall_s();
-        let ck = Checkpoint {
-            config_yaml: self.cfg.to_yaml()?,
-            demos_sha256: self.expert.sha256.clone(),
-            normalizer_shift: self.expert.normalizer.shift.clone(),
-            normalizer_scale: self.expert.normalizer.scale.clone(),
-            learner: self.learner.clone(),
-            replay: self.replay.clone(),
-            rng: self.rng.clone(),
+        let config_yaml = self.cfg.to_yaml()?;
+        // Borrowed: no copy of the learner or the replay buffer (peak memory).
+        let ck = CheckpointRef {
+            config_yaml: &config_yaml,
+            demos_sha256: &self.expert.sha256,
+            normalizer_shift: &self.expert.normalizer.shift,
+            normalizer_scale: &self.expert.normalizer.scale,
+            learner: &self.learner,
+            replay: &self.replay,
+            rng: &self.rng,
             env: (self.cfg.algo != Algo::Bc).then(|| self.env.snapshot()),
-            state: self.state.clone(),
+            state: &self.state,
             metrics_len,
             losses_len,
         };
@@ -268,13 +275,54 @@ impl Run {
 }
 
 /// Train (or resume) the run `cfg` describes. The library entry point; the CLI calls this.
+///
+/// A write that fails for lack of space is returned as [`TrainError::StorageFull`] (exit code
+/// 4), naming the file and the checkpoint a rerun resumes from.
 pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Result<Outcome> {
     cfg.validate()?;
     let dir_path = opts
         .run_dir
         .clone()
         .unwrap_or_else(|| cfg.run_dir_for(opts.config_path.as_deref()));
-    let dir = RunDir::create(&dir_path)?;
+    train_in(cfg, opts, registry, dir_path.clone()).map_err(|e| storage_context(e, &dir_path))
+}
+
+/// An out-of-space I/O error becomes [`TrainError::StorageFull`], saying which checkpoint a
+/// rerun resumes from (loaded and checked here, so "intact" is a fact, not a hope).
+fn storage_context(e: TrainError, dir: &Path) -> TrainError {
+    match e {
+        TrainError::Io { path, source } if is_out_of_space(&source) => {
+            let ck = dir.join("checkpoint.bin");
+            let checkpoint = if !ck.exists() {
+                "no checkpoint was written yet: a rerun starts the run from the beginning".into()
+            } else {
+                match Checkpoint::load(&ck) {
+                    Ok(c) => format!(
+                        "{} at env step {} is intact",
+                        ck.display(),
+                        c.state.env_step
+                    ),
+                    Err(e) => e.to_string(),
+                }
+            };
+            TrainError::StorageFull {
+                path,
+                source,
+                checkpoint,
+            }
+        }
+        e => e,
+    }
+}
+
+fn train_in(
+    cfg: &Config,
+    opts: &TrainOptions,
+    registry: &EnvRegistry,
+    dir_path: PathBuf,
+) -> Result<Outcome> {
+    let mut dir = RunDir::create(&dir_path)?;
+    dir.lock()?;
     // A complete run is done unless the config raised `max_env_steps` (train longer).
     if dir.completed_at()?.is_some_and(|t| t >= cfg.max_env_steps) && dir.checkpoint().is_file() {
         return Ok(Outcome::AlreadyComplete { run_dir: dir_path });
@@ -320,6 +368,26 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
                     ),
                 });
             }
+            if ck.learner.algo() != cfg.algo
+                || ck.learner.dims() != (s_dim, act_dim)
+                || ck.replay.capacity() != cfg.replay_capacity.map(|c| c as usize)
+                || ck.env.is_some() != (cfg.algo != Algo::Bc)
+            {
+                return Err(TrainError::Checkpoint {
+                    path: dir.checkpoint(),
+                    message: format!(
+                        "holds a {} learner with dims {:?} and replay capacity {:?}, but the \
+                         config asks for {} on {} ({s_dim}/{act_dim}) with {:?}; choose another \
+                         run_dir or delete it",
+                        algo_name(ck.learner.algo()),
+                        ck.learner.dims(),
+                        ck.replay.capacity(),
+                        algo_name(cfg.algo),
+                        cfg.env,
+                        cfg.replay_capacity
+                    ),
+                });
+            }
             if let Some(snap) = &ck.env {
                 env.restore(snap).map_err(|source| TrainError::Env {
                     env: cfg.env.clone(),
@@ -340,8 +408,7 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
             // A raised budget: the run dir's config says what the run now trains to.
             let saved = Config::from_yaml(&ck.config_yaml, "<checkpoint config>")?;
             if saved.max_env_steps != cfg.max_env_steps {
-                std::fs::write(dir.file("config.yaml"), cfg.to_yaml()?)
-                    .map_err(|e| TrainError::io(dir.file("config.yaml"), e))?;
+                crate::atomic::write(&dir.file("config.yaml"), cfg.to_yaml()?.as_bytes())?;
             }
             note_session(&dir, ck.state.env_step)?;
             (
@@ -349,15 +416,14 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
             )
         }
         None => {
-            std::fs::write(dir.file("config.yaml"), cfg.to_yaml()?)
-                .map_err(|e| TrainError::io(dir.file("config.yaml"), e))?;
+            crate::atomic::write(&dir.file("config.yaml"), cfg.to_yaml()?.as_bytes())?;
             write_meta(&dir, cfg, env.as_ref(), &expert)?;
             let learner = Learner::new(cfg.algo, s_dim, act_dim, &cfg.learner, cfg.seed)?;
             let capacity = cfg.replay_capacity.map(|c| c as usize);
             let reserve = if cfg.algo == Algo::Bc {
                 0
             } else {
-                cfg.max_env_steps as usize
+                cfg.max_env_steps.min(MAX_RESERVE_ROWS) as usize
             };
             let replay = ReplayBuffer::new(s_dim, act_dim, capacity, reserve);
             let mut obs = vec![0.0; s_dim];
@@ -517,6 +583,7 @@ fn run_loop<'s>(
                 update(run, bc, &mut buffers, opts)?;
             }
         }
+        failpoint::hit("step", Path::new("")).map_err(|e| TrainError::io(&run.dir.path, e))?;
         pb.set_position(t);
         // Write an evaluation's row as soon as it is done (checkpoints wait for it anyway).
         if pending.as_ref().is_some_and(|p| p.handle.is_finished())
@@ -545,6 +612,11 @@ fn run_loop<'s>(
     if let Some(p) = pending.take() {
         last_return = run.finish_eval(p, &mut eval_env, pb)?;
     }
+    if last_return.is_nan() {
+        // Resumed from the final checkpoint (the previous session died before writing
+        // status.json): the final evaluation is the last row that checkpoint kept.
+        last_return = last_eval_return(&run.dir.metrics()).unwrap_or(f64::NAN);
+    }
     let best = run.state.best_eval_return.unwrap_or(last_return);
     run.dir.write_status(
         "complete",
@@ -557,6 +629,13 @@ fn run_loop<'s>(
         final_return: last_return,
         best_return: best,
     })
+}
+
+/// `eval_return_mean` of the last row of a metrics file.
+fn last_eval_return(path: &Path) -> Option<f64> {
+    let (header, rows) = crate::metrics::read(path).ok()?;
+    let col = header.iter().position(|h| h == "eval_return_mean")?;
+    rows.last()?.get(col)?.parse().ok()
 }
 
 /// Buffers reused by every env step (no allocation on the hot path).
