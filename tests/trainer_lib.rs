@@ -523,15 +523,30 @@ fn action_error_splits_kept_dropped_and_other_steps() {
     let (dropped, other) = (r.part("dropped").unwrap(), r.part("other").unwrap());
     assert!(kept.mse < dropped.mse && kept.mse < other.mse, "{r:?}");
 
-    // A policy for another env is refused with both shapes named.
+    // A policy for another env (an 11-dim observation, its actor sized to match) is refused
+    // with both shapes named.
     let mut wrong = pf.clone();
     wrong.obs_dim = 11;
     wrong.normalizer_shift = vec![0.0; 11];
     wrong.normalizer_scale = vec![1.0; 11];
+    let hp = sparsedice_core::HyperParams {
+        hidden: 16,
+        ..Default::default()
+    };
+    let other = sparsedice_core::Learner::new(sparsedice_core::Algo::Bc, 12, 2, &hp, 0).unwrap();
+    wrong.actor = other.actor().clone();
     let wrong_path = dir.join("wrong.json");
     wrong.save(&wrong_path).unwrap();
     let e = trainer::action_error(&run, &wrong_path, &registry_with_point()).unwrap_err();
     assert!(e.to_string().contains("11-dim obs"), "{e}");
+    // One whose actor does not fit its own obs_dim is refused when it is read.
+    wrong.actor = pf.actor.clone();
+    wrong.save(&wrong_path).unwrap();
+    let e = trainer::action_error(&run, &wrong_path, &registry_with_point()).unwrap_err();
+    assert!(
+        e.to_string().contains("wrong.json") && e.to_string().contains("actor network"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -11,6 +11,8 @@ use std::process::Command;
 use std::sync::OnceLock;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+pub mod fuzz;
+
 /// The repository root.
 pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -255,4 +257,101 @@ pub fn registry_with_point() -> trainer::EnvRegistry {
         Ok(Box::new(PointEnv::new()) as Box<dyn Env>)
     });
     r
+}
+
+/// The first `n` trajectories of `../shared/experts/datasets/<env>-v2.npz`, written to
+/// `dir/<env>-small.npz` (once): a demonstration file that loads in milliseconds, for tests
+/// that start the trainer many times.
+pub fn small_demos(dir: &Path, env: &str, n: usize) -> PathBuf {
+    let out = dir.join(format!("{env}-small.npz"));
+    if !out.is_file() {
+        let spec = demos::EnvSpec::known(env).unwrap();
+        let all = demos::read_npz(&datasets_dir().join(format!("{env}-v2.npz")), &spec).unwrap();
+        demos::write_npz(&out, &all[..n]).unwrap();
+    }
+    out
+}
+
+/// Temporary files of `trainer::atomic::write` left in `dir` (and `dir/policies`).
+pub fn temp_files(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    for d in [dir.to_path_buf(), dir.join("policies")] {
+        if let Ok(entries) = std::fs::read_dir(&d) {
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if trainer::atomic::is_temp_name(&name) {
+                    out.push(d.join(name).display().to_string());
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Two complete run directories hold the same run: the deterministic metrics columns, all of
+/// losses.csv, the policy files (`policy.json`, `policy_best.json`, `policies/`), the final
+/// status, and in the checkpoint the learner (parameters, optimizer moments, targets, RNG),
+/// the replay buffer, the loop RNG, the env snapshot and the loop state (wall clock aside),
+/// bit for bit; neither directory holds a temporary file.
+pub fn assert_same_run(whole: &Path, other: &Path) {
+    assert_same_curves(whole, other);
+    let read = |d: &Path, f: &str| {
+        std::fs::read_to_string(d.join(f))
+            .unwrap_or_else(|e| panic!("{}: {e}", d.join(f).display()))
+            .replace(&d.display().to_string(), "")
+    };
+    for f in ["policy.json", "policy_best.json"] {
+        assert!(read(whole, f) == read(other, f), "{f} differs");
+    }
+    let snapshots = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(d.join("policies"))
+            .map(|r| {
+                r.flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .collect()
+            })
+            .unwrap_or_default();
+        v.sort();
+        v
+    };
+    assert_eq!(snapshots(whole), snapshots(other), "policies/ differs");
+    for f in snapshots(whole) {
+        let f = format!("policies/{f}");
+        assert!(read(whole, &f) == read(other, &f), "{f} differs");
+    }
+    let status =
+        |d: &Path| -> serde_json::Value { serde_json::from_str(&read(d, "status.json")).unwrap() };
+    let (a, b) = (status(whole), status(other));
+    assert_eq!(b["state"], "complete");
+    for k in [
+        "state",
+        "env_step",
+        "update",
+        "final_eval_return",
+        "best_eval_return",
+    ] {
+        assert_eq!(a[k], b[k], "status.json `{k}`");
+    }
+    let a = trainer::Checkpoint::load(&whole.join("checkpoint.bin")).unwrap();
+    let b = trainer::Checkpoint::load(&other.join("checkpoint.bin")).unwrap();
+    fn bytes<T: serde::Serialize>(x: &T) -> Vec<u8> {
+        bincode::serialize(x).unwrap()
+    }
+    assert!(bytes(&a.learner) == bytes(&b.learner), "learner differs");
+    assert!(
+        bytes(&a.replay) == bytes(&b.replay),
+        "replay buffer differs"
+    );
+    assert!(bytes(&a.rng) == bytes(&b.rng), "loop RNG differs");
+    assert!(bytes(&a.env) == bytes(&b.env), "env snapshot differs");
+    let state = |c: &trainer::Checkpoint| trainer::LoopState {
+        wall_s: 0.0,
+        interval_start_wall_s: 0.0,
+        ..c.state.clone()
+    };
+    assert_eq!(state(&a), state(&b), "loop state differs");
+    assert_eq!(a.losses_len, b.losses_len);
+    for d in [whole, other] {
+        assert_eq!(temp_files(d), Vec::<String>::new(), "temporary files left");
+    }
 }
