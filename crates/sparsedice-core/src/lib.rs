@@ -36,7 +36,7 @@ pub mod valuedice;
 pub use actor::Actor;
 pub use config::{
     Algo, BatchNorm, BcLoss, ContrastActions, DacParams, DiscRatioParams, GpOn, HyperParams,
-    SparseDiceWeights,
+    MAX_HIDDEN, SparseDiceWeights,
 };
 pub use dac::DacStats;
 pub use error::CoreError;

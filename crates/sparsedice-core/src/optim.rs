@@ -35,8 +35,33 @@ impl Adam {
         }
     }
 
+    /// Checks a deserialized optimizer: both moments hold `n` values and the step count is
+    /// one [`Adam::step`] can continue from (at most `i32::MAX`, the exponent of its bias
+    /// correction).
+    pub fn check_len(&self, what: &str, n: usize) -> Result<(), crate::CoreError> {
+        if self.t > i32::MAX as u64 {
+            return Err(crate::CoreError::Shape {
+                what: what.to_string(),
+                why: format!("Adam step count {} is past {}", self.t, i32::MAX),
+            });
+        }
+        if self.m.len() != n || self.v.len() != n {
+            return Err(crate::CoreError::Shape {
+                what: what.to_string(),
+                why: format!(
+                    "Adam moments hold {} and {} values, the parameters {n}",
+                    self.m.len(),
+                    self.v.len()
+                ),
+            });
+        }
+        Ok(())
+    }
+
     pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
-        self.t += 1;
+        // Saturating: a count past i32::MAX (never reached by training; only a corrupt
+        // checkpoint holds one) must not overflow.
+        self.t = self.t.saturating_add(1);
         let h = (self.lr, self.beta1, self.beta2, self.eps);
         adam_update(h, self.t, params, grad, &mut self.m, &mut self.v);
     }
@@ -52,7 +77,7 @@ pub fn adam_update<T: Real>(
     m: &mut [T],
     v: &mut [T],
 ) {
-    let t = t as i32;
+    let t = i32::try_from(t).unwrap_or(i32::MAX);
     let lr_t = T::lit(lr * (1.0 - beta2.powi(t)).sqrt() / (1.0 - beta1.powi(t)));
     let (b1, b2, eps) = (T::lit(beta1), T::lit(beta2), T::lit(eps));
     let one = T::lit(1.0);

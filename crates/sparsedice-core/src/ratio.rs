@@ -179,6 +179,22 @@ impl RatioDisc {
         }
     }
 
+    /// Checks a deserialized discriminator against the shapes [`RatioDisc::new`] builds.
+    pub fn check_shape(
+        &self,
+        obs_dim: usize,
+        act_dim: usize,
+        p: &DiscRatioParams,
+    ) -> Result<(), crate::CoreError> {
+        self.net.check_shape(
+            "disc_ratio discriminator",
+            [obs_dim + act_dim, p.disc_hidden, p.disc_hidden, 1],
+            true,
+        )?;
+        self.opt
+            .check_len("disc_ratio discriminator optimizer", self.net.data.len())
+    }
+
     /// The gradient of the last [`RatioDisc::compute`] (none yet: nothing happens).
     pub fn grad<'w>(&self, w: &'w RatioWork) -> Option<&'w Mlp<f32>> {
         w.grad.as_ref()
