@@ -259,11 +259,14 @@ mod tests {
             sd: [Some(0.0); 7],
             dac: Some(Default::default()),
             state_slope: Some(0.0),
+            ratio: Some(Default::default()),
             ..Default::default()
         };
         let mut names: Vec<&str> = stats.named().iter().map(|(n, _)| *n).collect();
         let mut cols = LOSS_COLUMNS[2..].to_vec();
         names.sort_unstable();
+        // disc_ratio's discriminator reports under DAC's column names.
+        names.dedup();
         cols.sort_unstable();
         assert_eq!(names, cols);
     }
