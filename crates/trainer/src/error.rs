@@ -12,6 +12,8 @@ pub mod exit_code {
     pub const USAGE: i32 = 2;
     /// The learner or the environment produced NaN/inf; the last good checkpoint is kept.
     pub const DIVERGED: i32 = 3;
+    /// The run directory is locked by another live process (its `lock` file names it).
+    pub const LOCKED: i32 = 4;
     /// Stopped by SIGINT/SIGTERM (or the `--stop-after-env-steps` hook) after writing a
     /// checkpoint; rerunning the same command resumes.
     pub const INTERRUPTED: i32 = 130;
@@ -50,6 +52,13 @@ pub enum TrainError {
     #[error("run directory {path}: {message}")]
     RunDir { path: PathBuf, message: String },
     #[error(
+        "run directory {path} is in use by {holder} (lock file {path}/lock): wait for it to \
+         finish; if that process is gone (another host, a dead node), delete the lock file"
+    )]
+    Locked { path: PathBuf, holder: String },
+    #[error("sbatch: {message}")]
+    Sbatch { message: String },
+    #[error(
         "diverged at env step {env_step}, update {update}: {message} \
          (last good checkpoint: {last_checkpoint})"
     )]
@@ -73,6 +82,7 @@ impl TrainError {
     pub fn exit_code(&self) -> i32 {
         match self {
             TrainError::Diverged { .. } => exit_code::DIVERGED,
+            TrainError::Locked { .. } => exit_code::LOCKED,
             _ => exit_code::ERROR,
         }
     }

@@ -33,11 +33,13 @@ enum Cmd {
     /// One Markdown table row per run directory: final, last-N mean and best evaluation,
     /// wall time, updates/s.
     Summary(SummaryArgs),
-    /// Run CONFIG over a grid of overrides and seeds, N runs at a time, then print the summary.
+    /// Run CONFIG over a grid of overrides and seeds, N runs at a time, then print the summary;
+    /// or list its runs, run one of them by index, report their states, or submit them to Slurm.
     Sweep(SweepArgs),
 }
 
 #[derive(Args)]
+#[command(group(clap::ArgGroup::new("mode").multiple(false)))]
 struct SweepArgs {
     /// YAML config file shared by every run.
     config: PathBuf,
@@ -51,9 +53,9 @@ struct SweepArgs {
     /// Seeds, comma-separated (default: the config's seed).
     #[arg(long, value_delimiter = ',')]
     seeds: Vec<u64>,
-    /// Runs at a time.
-    #[arg(long, default_value_t = 1)]
-    jobs: usize,
+    /// Runs at a time (default 1); with --slurm, the array's throttle `%N` (default: none).
+    #[arg(long)]
+    jobs: Option<usize>,
     /// Override `demos_dir` for every run.
     #[arg(long)]
     demos_dir: Option<PathBuf>,
@@ -63,9 +65,63 @@ struct SweepArgs {
     /// Evaluations averaged in the summary's "last N" column.
     #[arg(long, default_value_t = 4)]
     last: usize,
-    /// List the runs (directory and command) without starting them.
-    #[arg(long)]
+    /// List the runs (directory and command) without starting them; with --slurm, write and
+    /// print the script without submitting it.
+    #[arg(long, conflicts_with_all = ["list", "index", "status"])]
     dry_run: bool,
+    /// Print every run as `index<TAB>run dir<TAB>command`, in the sweep's (stable) order.
+    #[arg(long, group = "mode")]
+    list: bool,
+    /// Run only run N of the sweep (see --list), in this process: nothing if it is done, a
+    /// resume if it was interrupted. What a scheduler's task runs.
+    #[arg(long, value_name = "N", group = "mode")]
+    index: Option<usize>,
+    /// Each run's state, read from its directory (done, running, interrupted, failed with its
+    /// exit code and last log line, not started), and the totals.
+    #[arg(long, group = "mode")]
+    status: bool,
+    /// With --status: one JSON object per run.
+    #[arg(long, requires = "status")]
+    json: bool,
+    /// Write <sweep dir>/sweep.sbatch, a Slurm job array of the runs not done, and submit it
+    /// with `sbatch --parsable`; prints the job id.
+    #[arg(long, group = "mode")]
+    slurm: bool,
+    /// Slurm partition (`#SBATCH --partition`).
+    #[arg(long, requires = "slurm")]
+    partition: Option<String>,
+    /// Slurm time limit per task (`#SBATCH --time`, e.g. 2:00:00).
+    #[arg(long, requires = "slurm")]
+    time: Option<String>,
+    /// Memory per task (`#SBATCH --mem`, e.g. 8G).
+    #[arg(long, requires = "slurm")]
+    mem: Option<String>,
+    /// Slurm account (`#SBATCH --account`).
+    #[arg(long, requires = "slurm")]
+    account: Option<String>,
+    /// Slurm QOS (`#SBATCH --qos`).
+    #[arg(long, requires = "slurm")]
+    qos: Option<String>,
+    /// Another `#SBATCH` option, verbatim (repeatable): `--sbatch-arg=--constraint=avx2`.
+    #[arg(
+        long = "sbatch-arg",
+        value_name = "OPTION",
+        requires = "slurm",
+        allow_hyphen_values = true
+    )]
+    sbatch_arg: Vec<String>,
+    /// Seconds before a task's time limit at which Slurm sends it SIGTERM (it checkpoints).
+    #[arg(long, value_name = "SECS", default_value_t = 120, requires = "slurm")]
+    signal_secs: u64,
+}
+
+/// A train command line on its own: how `sweep --index` runs a run exactly as its child
+/// process would.
+#[derive(Parser)]
+#[command(name = "trainer")]
+struct TrainOnly {
+    #[command(flatten)]
+    train: TrainArgs,
 }
 
 #[derive(Args)]
@@ -318,24 +374,53 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
         grid.push(trainer::sweep::parse_grid(g)?);
     }
     let spec = trainer::sweep::SweepSpec {
-        config: a.config,
-        sets: a.set,
+        config: a.config.clone(),
+        sets: a.set.clone(),
         grid,
-        seeds: a.seeds,
-        demos_dir: a.demos_dir,
-        out_dir: a.out_dir,
+        seeds: a.seeds.clone(),
+        demos_dir: a.demos_dir.clone(),
+        out_dir: a.out_dir.clone(),
     };
     let jobs = trainer::sweep::jobs(&spec)?;
+    let program = std::env::current_exe().map_err(|e| TrainError::io(Path::new("trainer"), e))?;
+    if a.list {
+        for j in &jobs {
+            println!(
+                "{}\t{}\t{}",
+                j.index,
+                j.run_dir.display(),
+                j.command_line(&program)
+            );
+        }
+        return Ok(exit_code::OK);
+    }
+    if let Some(i) = a.index {
+        return run_index(&jobs, i);
+    }
+    if a.status {
+        let states: Vec<_> = jobs.iter().map(trainer::sweep::run_state).collect();
+        if a.json {
+            for (j, st) in jobs.iter().zip(&states) {
+                println!("{}", trainer::sweep::state_json(j, st));
+            }
+        } else {
+            print!("{}", trainer::sweep::status_report(&jobs, &states));
+        }
+        return Ok(exit_code::OK);
+    }
+    if a.slurm {
+        return run_slurm(&a, &spec, &jobs, &program);
+    }
     if a.dry_run {
         for j in &jobs {
             println!("{}\ttrainer {}", j.run_dir.display(), j.args.join(" "));
         }
         return Ok(exit_code::OK);
     }
-    let program = std::env::current_exe().map_err(|e| TrainError::io(Path::new("trainer"), e))?;
+    let parallel = a.jobs.unwrap_or(1);
     trainer::signals::install();
-    eprintln!("sweep: {} runs, {} at a time", jobs.len(), a.jobs);
-    let codes = trainer::sweep::run(&program, &jobs, a.jobs);
+    eprintln!("sweep: {} runs, {parallel} at a time", jobs.len());
+    let codes = trainer::sweep::run(&program, &jobs, parallel);
     let mut runs = Vec::new();
     let mut failed = 0;
     for (j, code) in jobs.iter().zip(&codes) {
@@ -362,6 +447,154 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
     })
 }
 
+/// `sweep --index N`: run N, in this process (so a scheduler's signal reaches the training
+/// loop directly), recorded in the run's exit.json for `--status`.
+fn run_index(jobs: &[trainer::sweep::Job], i: usize) -> Result<i32, TrainError> {
+    let Some(job) = jobs.get(i) else {
+        return Err(TrainError::Invalid {
+            key: "--index",
+            message: format!(
+                "{i} is out of range: the sweep has {} runs (see --list)",
+                jobs.len()
+            ),
+        });
+    };
+    let slurm = trainer::lock::slurm_job_id().map_or(String::new(), |j| format!(", Slurm job {j}"));
+    eprintln!(
+        "sweep: run {i} of {} on {}{slurm}: {}",
+        jobs.len(),
+        trainer::lock::hostname(),
+        job.run_dir.display()
+    );
+    if let Ok(rev) = std::env::var("SPARSEDICE_SWEEP_REVISION")
+        && rev != trainer::rundir::GIT_REVISION
+    {
+        eprintln!(
+            "warning: the sweep was submitted by a trainer at git {rev}, this one is at {}",
+            trainer::rundir::GIT_REVISION
+        );
+    }
+    let args = std::iter::once("trainer".to_string()).chain(job.args.iter().cloned());
+    let parsed = TrainOnly::try_parse_from(args).map_err(|e| TrainError::Invalid {
+        key: "--index",
+        message: e.to_string(),
+    })?;
+    let result = run_train(parsed.train);
+    let (code, line) = match &result {
+        Ok(c) if *c == exit_code::OK => (*c, "done".to_string()),
+        Ok(c) => (*c, "interrupted; the same command resumes".to_string()),
+        Err(e) => (e.exit_code(), format!("error: {e}")),
+    };
+    // A run locked by another live process is that process's to record.
+    if code != exit_code::LOCKED
+        && let Err(e) = trainer::sweep::record_exit(&job.run_dir, code, &line)
+    {
+        eprintln!("warning: {e}");
+    }
+    result
+}
+
+/// `sweep --slurm [--dry-run]`: validate, write `<sweep dir>/sweep.sbatch`, submit it.
+fn run_slurm(
+    a: &SweepArgs,
+    spec: &trainer::sweep::SweepSpec,
+    jobs: &[trainer::sweep::Job],
+    program: &Path,
+) -> Result<i32, TrainError> {
+    use trainer::sweep::RunState;
+    let cwd = std::env::current_dir().map_err(|e| TrainError::io(".", e))?;
+    let mut todo = Vec::new();
+    let mut done = 0;
+    for j in jobs {
+        match trainer::sweep::run_state(j) {
+            RunState::Done { .. } => done += 1,
+            RunState::Running { holder } => eprintln!(
+                "sweep: run {} is running ({}): not submitted",
+                j.index,
+                holder.describe()
+            ),
+            _ => todo.push(j),
+        }
+    }
+    // A task that cannot find its demonstrations fails at once: say so before submitting.
+    for j in &todo {
+        let demos = j.cfg.demos_path();
+        if !cwd.join(&demos).is_file() {
+            return Err(TrainError::DemoFile {
+                path: demos,
+                message: format!(
+                    "not found (run {}); nothing was submitted (pass --demos-dir, or run \
+                     `cargo xtask fetch-demos`)",
+                    j.index
+                ),
+            });
+        }
+    }
+    if todo.is_empty() {
+        eprintln!(
+            "sweep: {done} of {} runs are done, none left to submit",
+            jobs.len()
+        );
+        return Ok(exit_code::OK);
+    }
+    let threads: Vec<usize> = todo.iter().map(|j| j.cfg.learner.threads).collect();
+    let cpus = threads.iter().copied().max().unwrap_or(1);
+    if threads.iter().any(|&t| t != cpus) {
+        eprintln!("sweep: the runs use different `threads`; every task asks for {cpus} CPUs");
+    }
+    let sweep_dir = cwd.join(trainer::sweep::sweep_dir(jobs));
+    let stem = spec
+        .config
+        .file_stem()
+        .map_or("sweep".to_string(), |s| s.to_string_lossy().into_owned());
+    let script_spec = trainer::slurm::ScriptSpec {
+        program: program.to_path_buf(),
+        sweep_args: trainer::sweep::spec_args(spec, &cwd),
+        workdir: cwd.clone(),
+        log_dir: sweep_dir.join("slurm"),
+        job_name: format!("sweep-{stem}"),
+        indices: todo.iter().map(|j| j.index).collect(),
+        cpus_per_task: cpus,
+        options: trainer::slurm::SlurmOptions {
+            partition: a.partition.clone(),
+            time: a.time.clone(),
+            mem: a.mem.clone(),
+            account: a.account.clone(),
+            qos: a.qos.clone(),
+            sbatch_args: a.sbatch_arg.clone(),
+            throttle: a.jobs,
+            signal_secs: a.signal_secs,
+        },
+    };
+    let text = trainer::slurm::script(&script_spec)?;
+    let path = sweep_dir.join("sweep.sbatch");
+    // Slurm does not create the directories of --output/--error: a task would fail silently.
+    std::fs::create_dir_all(&script_spec.log_dir)
+        .map_err(|e| TrainError::io(&script_spec.log_dir, e))?;
+    trainer::atomic::write(&path, text.as_bytes())?;
+    if a.dry_run {
+        print!("{text}");
+        eprintln!(
+            "sweep: wrote {} ({} of {} runs; {done} done); not submitted",
+            path.display(),
+            todo.len(),
+            jobs.len()
+        );
+        return Ok(exit_code::OK);
+    }
+    let id = trainer::slurm::submit(&path)?;
+    println!("{id}");
+    eprintln!(
+        "sweep: submitted {} of {} runs ({done} done) as Slurm array job {id}: {}; task logs \
+         {}/{id}_<index>.out and .err; progress: the same sweep command with --status",
+        todo.len(),
+        jobs.len(),
+        path.display(),
+        script_spec.log_dir.display()
+    );
+    Ok(exit_code::OK)
+}
+
 /// Read-only commands whose output is piped (`trainer summary runs/* | head`) end quietly when
 /// the reader goes away; training keeps ignoring SIGPIPE (a closed log pipe must not kill a run
 /// before its checkpoint).
@@ -372,10 +605,12 @@ fn default_sigpipe() {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let read_only_sweep = |a: &SweepArgs| a.list || a.status || a.dry_run || a.slurm;
     if matches!(
         cli.cmd,
         Some(Cmd::Eval(_) | Cmd::ActionError(_) | Cmd::Summary(_))
-    ) {
+    ) || matches!(&cli.cmd, Some(Cmd::Sweep(a)) if read_only_sweep(a))
+    {
         default_sigpipe();
     }
     let result = match cli.cmd {

@@ -1,5 +1,7 @@
-//! SIGINT/SIGTERM: the handler only sets a flag; the training loop polls it once per env
-//! step, writes a checkpoint and exits with `exit_code::INTERRUPTED`.
+//! SIGINT/SIGTERM/SIGUSR1: the handler only sets a flag; the training loop polls it once per
+//! env step, writes a checkpoint and exits with `exit_code::INTERRUPTED`. SIGTERM is what
+//! Slurm sends before a time limit or a preemption (`--signal=B:TERM@secs`, and at the limit
+//! itself); SIGUSR1 is the other warning signal Slurm users pick.
 
 use std::sync::atomic::{AtomicI32, Ordering};
 
@@ -15,8 +17,8 @@ extern "C" fn on_signal(sig: libc::c_int) {
     }
 }
 
-/// Install the handlers (idempotent). The first SIGINT/SIGTERM asks the loop to checkpoint and
-/// stop; a second one exits at once.
+/// Install the handlers (idempotent). The first SIGINT/SIGTERM/SIGUSR1 asks the loop to
+/// checkpoint and stop; a second one exits at once.
 pub fn install() {
     let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
     // SAFETY: `on_signal` is async-signal-safe (a single atomic store) and has the C ABI
@@ -24,6 +26,7 @@ pub fn install() {
     unsafe {
         libc::signal(libc::SIGINT, handler);
         libc::signal(libc::SIGTERM, handler);
+        libc::signal(libc::SIGUSR1, handler);
     }
 }
 
@@ -45,6 +48,7 @@ pub fn name(sig: i32) -> &'static str {
     match sig {
         libc::SIGINT => "SIGINT",
         libc::SIGTERM => "SIGTERM",
+        libc::SIGUSR1 => "SIGUSR1",
         _ => "signal",
     }
 }

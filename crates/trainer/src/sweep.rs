@@ -5,14 +5,23 @@
 //! is an ordinary `trainer` command. The first SIGINT/SIGTERM stops launching and forwards one
 //! SIGINT to every running child (they checkpoint and exit); a second one ends the sweep at
 //! once, while the children still finish their checkpoints. Rerunning the sweep resumes.
+//!
+//! The runs have a stable order (grid product in `--grid` order, seeds innermost), so an index
+//! names a run: [`jobs`]`[i]` is what `trainer sweep ... --index i` runs, the whole contract
+//! with a scheduler (Slurm arrays, see [`crate::slurm`]; GNU parallel; Kubernetes Indexed
+//! Jobs). [`run_state`] reads a run's directory back (done / running / interrupted / failed /
+//! not started); [`record_exit`] leaves `exit.json` in it after each attempt of a sweep.
 
 use crate::config::Config;
-use crate::error::{Result, TrainError};
+use crate::error::{Result, TrainError, exit_code};
+use crate::lock::{self, LockHolder};
+use crate::rundir::RunDir;
+use serde_json::{Value, json};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Mutex;
-use std::time::Duration;
+use std::time::{Duration, SystemTime};
 
 #[derive(Clone, Debug, Default)]
 pub struct SweepSpec {
@@ -27,12 +36,16 @@ pub struct SweepSpec {
     pub out_dir: Option<PathBuf>,
 }
 
-/// One child run.
-#[derive(Clone, Debug, PartialEq)]
+/// One run of the sweep.
+#[derive(Clone, Debug)]
 pub struct Job {
+    /// Its place in the sweep's order (`--list`, `--index`, the Slurm array index).
+    pub index: usize,
     pub run_dir: PathBuf,
-    /// Arguments after the program name.
+    /// Arguments after the program name: `trainer <args>` trains this run.
     pub args: Vec<String>,
+    /// The resolved config that command trains.
+    pub cfg: Config,
 }
 
 impl Job {
@@ -40,6 +53,78 @@ impl Job {
         let mut name = self.run_dir.as_os_str().to_owned();
         name.push(".log");
         PathBuf::from(name)
+    }
+
+    /// The shell command line that trains this run with `program`, quoted for a POSIX shell.
+    pub fn command_line(&self, program: &Path) -> String {
+        std::iter::once(program.display().to_string())
+            .chain(self.args.iter().cloned())
+            .map(|a| shell_quote(&a))
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+}
+
+/// `arg` quoted for a POSIX shell: unchanged when it only holds safe characters, otherwise in
+/// single quotes (a `'` inside becomes `'\''`).
+pub fn shell_quote(arg: &str) -> String {
+    let safe = |c: char| c.is_ascii_alphanumeric() || "-_./=:,+@%".contains(c);
+    if !arg.is_empty() && arg.chars().all(safe) {
+        arg.to_string()
+    } else {
+        format!("'{}'", arg.replace('\'', "'\\''"))
+    }
+}
+
+/// The `trainer sweep ...` arguments (after the program name, before any mode option) that
+/// describe `spec` from any working directory: the paths it names made absolute against `cwd`.
+/// (Paths inside the config file stay relative to the working directory; the Slurm script sets
+/// it.)
+pub fn spec_args(spec: &SweepSpec, cwd: &Path) -> Vec<String> {
+    let abs = |p: &Path| cwd.join(p).display().to_string();
+    let mut args = vec!["sweep".to_string(), abs(&spec.config)];
+    for (key, values) in &spec.grid {
+        args.extend(["--grid".into(), format!("{key}={}", values.join(","))]);
+    }
+    for s in &spec.sets {
+        args.extend(["--set".into(), s.clone()]);
+    }
+    if !spec.seeds.is_empty() {
+        let seeds: Vec<String> = spec.seeds.iter().map(u64::to_string).collect();
+        args.extend(["--seeds".into(), seeds.join(",")]);
+    }
+    if let Some(d) = &spec.demos_dir {
+        args.extend(["--demos-dir".into(), abs(d)]);
+    }
+    if let Some(d) = &spec.out_dir {
+        args.extend(["--out-dir".into(), abs(d)]);
+    }
+    args
+}
+
+/// The directory the sweep's runs share (their deepest common ancestor; `out_dir` in
+/// practice), where `--slurm` writes `sweep.sbatch`.
+pub fn sweep_dir(jobs: &[Job]) -> PathBuf {
+    let mut common: Option<PathBuf> = None;
+    for j in jobs {
+        let parent = j
+            .run_dir
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default();
+        common = Some(match common {
+            None => parent,
+            Some(c) => c
+                .components()
+                .zip(parent.components())
+                .take_while(|(a, b)| a == b)
+                .map(|(a, _)| a)
+                .collect(),
+        });
+    }
+    match common {
+        Some(c) if !c.as_os_str().is_empty() => c,
+        _ => PathBuf::from("."),
     }
 }
 
@@ -84,6 +169,9 @@ pub fn jobs(spec: &SweepSpec) -> Result<Vec<Job>> {
         if let Some(d) = &spec.out_dir {
             cfg.out_dir = d.clone();
         }
+        if let Some(d) = &spec.demos_dir {
+            cfg.demos_dir = d.clone();
+        }
         let seeds = if spec.seeds.is_empty() {
             vec![cfg.seed]
         } else {
@@ -114,7 +202,12 @@ pub fn jobs(spec: &SweepSpec) -> Result<Vec<Job>> {
             if let Some(d) = &spec.demos_dir {
                 args.extend(["--demos-dir".into(), d.display().to_string()]);
             }
-            out.push(Job { run_dir, args });
+            out.push(Job {
+                index: out.len(),
+                run_dir,
+                args,
+                cfg: cfg.clone(),
+            });
         }
     }
     Ok(out)
@@ -148,6 +241,18 @@ pub fn run(program: &Path, jobs: &[Job], parallel: usize) -> Vec<Option<i32>> {
 }
 
 fn run_one(program: &Path, job: &Job) -> Option<i32> {
+    let code = spawn_and_wait(program, job)?;
+    if code != exit_code::LOCKED {
+        // The run's record of this attempt (another live writer's run is not ours to mark).
+        let line = last_line(&job.log()).unwrap_or_default();
+        if let Err(e) = record_exit(&job.run_dir, code, &line) {
+            eprintln!("sweep: {e}");
+        }
+    }
+    Some(code)
+}
+
+fn spawn_and_wait(program: &Path, job: &Job) -> Option<i32> {
     use std::os::unix::process::CommandExt;
     if let Some(parent) = job.run_dir.parent() {
         std::fs::create_dir_all(parent).ok()?;
@@ -166,7 +271,11 @@ fn run_one(program: &Path, job: &Job) -> Option<i32> {
     let mut forwarded = false;
     loop {
         match child.try_wait() {
-            Ok(Some(status)) => return status.code(),
+            // Killed by a signal: 128 + its number, as a shell reports it.
+            Ok(Some(status)) => {
+                use std::os::unix::process::ExitStatusExt;
+                return status.code().or(status.signal().map(|s| 128 + s));
+            }
             Ok(None) => {}
             Err(_) => return None,
         }
@@ -177,6 +286,266 @@ fn run_one(program: &Path, job: &Job) -> Option<i32> {
         }
         std::thread::sleep(Duration::from_millis(100));
     }
+}
+
+/// `exit.json` in a run directory: how the sweep's last attempt at the run ended.
+pub const EXIT_FILE: &str = "exit.json";
+
+/// Records how an attempt at a run ended (exit code, its last log line, host, time, Slurm job)
+/// in `<run dir>/exit.json`, for `--status`. Written by the sweep after each child and by
+/// `--index` (not when the run was locked by another process: that run is not ours).
+pub fn record_exit(run_dir: &Path, code: i32, last_line: &str) -> Result<()> {
+    let mut v = json!({
+        "exit_code": code,
+        "last_line": last_line,
+        "host": lock::hostname(),
+        "finished_unix": crate::rundir::unix_time(),
+    });
+    if let (Some(job), Some(m)) = (lock::slurm_job_id(), v.as_object_mut()) {
+        m.insert("slurm_job_id".into(), json!(job));
+    }
+    std::fs::create_dir_all(run_dir).map_err(|e| TrainError::io(run_dir, e))?;
+    RunDir {
+        path: run_dir.to_path_buf(),
+    }
+    .write_json(EXIT_FILE, &v)
+}
+
+/// The last non-empty line of a text file (a log), trimmed.
+pub fn last_line(path: &Path) -> Option<String> {
+    let bytes = std::fs::read(path).ok()?;
+    let text = String::from_utf8_lossy(&bytes);
+    // A progress bar redraws with carriage returns: its last state is after the last one.
+    text.lines()
+        .rev()
+        .map(|l| l.rsplit('\r').next().unwrap_or(l).trim())
+        .find(|l| !l.is_empty())
+        .map(String::from)
+}
+
+/// Where a run of the sweep stands, read from its directory alone (no scheduler involved).
+#[derive(Clone, Debug, PartialEq)]
+pub enum RunState {
+    /// `status.json` says complete at the config's `max_env_steps` (or later).
+    Done {
+        env_step: u64,
+    },
+    /// A live process holds the run's lock.
+    Running {
+        holder: LockHolder,
+    },
+    /// Stopped with a checkpoint (a signal, or a raised budget); the same command resumes.
+    Interrupted {
+        env_step: u64,
+        by: String,
+    },
+    /// The last attempt failed: its exit code (`None`: the process died without saying, e.g.
+    /// SIGKILL or a dead node) and its last log line. Rerunning resumes from the last
+    /// checkpoint, if there is one.
+    Failed {
+        exit_code: Option<i32>,
+        env_step: Option<u64>,
+        line: String,
+    },
+    NotStarted,
+}
+
+impl RunState {
+    /// `done`, `running`, `interrupted`, `failed` or `not started`.
+    pub fn label(&self) -> &'static str {
+        match self {
+            RunState::Done { .. } => "done",
+            RunState::Running { .. } => "running",
+            RunState::Interrupted { .. } => "interrupted",
+            RunState::Failed { .. } => "failed",
+            RunState::NotStarted => "not started",
+        }
+    }
+
+    /// The env step the run directory is at, if known.
+    pub fn env_step(&self) -> Option<u64> {
+        match self {
+            RunState::Done { env_step } | RunState::Interrupted { env_step, .. } => Some(*env_step),
+            RunState::Failed { env_step, .. } => *env_step,
+            RunState::Running { .. } | RunState::NotStarted => None,
+        }
+    }
+
+    /// One line of detail for `--status`.
+    pub fn detail(&self) -> String {
+        match self {
+            RunState::Done { .. } => String::new(),
+            RunState::Running { holder } => holder.describe(),
+            RunState::Interrupted { by, .. } => format!("by {by}; the same command resumes"),
+            RunState::Failed {
+                exit_code, line, ..
+            } => match exit_code {
+                Some(c) => format!("exit code {c}: {line}"),
+                None => line.clone(),
+            },
+            RunState::NotStarted => String::new(),
+        }
+    }
+}
+
+fn modified(path: &Path) -> Option<SystemTime> {
+    std::fs::metadata(path).and_then(|m| m.modified()).ok()
+}
+
+/// Reads where `job` stands from its run directory: `status.json`, the lock, `exit.json`.
+pub fn run_state(job: &Job) -> RunState {
+    let dir = RunDir {
+        path: job.run_dir.clone(),
+    };
+    if !dir.path.is_dir() {
+        return RunState::NotStarted;
+    }
+    let status = match dir.read_json("status.json") {
+        Ok(s) => s,
+        Err(e) => {
+            return RunState::Failed {
+                exit_code: None,
+                env_step: None,
+                line: e.to_string(),
+            };
+        }
+    };
+    let state = status
+        .as_ref()
+        .and_then(|s| s["state"].as_str())
+        .unwrap_or("");
+    let env_step = status.as_ref().and_then(|s| s["env_step"].as_u64());
+    if state == "complete"
+        && env_step.is_some_and(|t| t >= job.cfg.max_env_steps)
+        && dir.checkpoint().is_file()
+    {
+        return RunState::Done {
+            env_step: env_step.unwrap_or(0),
+        };
+    }
+    match lock::read_holder(&dir.path) {
+        Ok(Some(holder)) if !holder.is_gone() => return RunState::Running { holder },
+        Ok(_) => {}
+        Err(e) => {
+            return RunState::Failed {
+                exit_code: None,
+                env_step,
+                line: e.to_string(),
+            };
+        }
+    }
+    if state == "diverged" {
+        let msg = status
+            .as_ref()
+            .and_then(|s| s["message"].as_str())
+            .unwrap_or("diverged");
+        return RunState::Failed {
+            exit_code: Some(exit_code::DIVERGED),
+            env_step,
+            line: format!("diverged: {msg}"),
+        };
+    }
+    // The sweep's record of the last attempt, unless the run moved on after it (a later
+    // `trainer` command without the sweep wrote status.json since).
+    let exit = dir.read_json(EXIT_FILE).ok().flatten();
+    let exit_newer = match (
+        modified(&dir.file(EXIT_FILE)),
+        modified(&dir.file("status.json")),
+    ) {
+        (Some(e), Some(s)) => e >= s,
+        (Some(_), None) => true,
+        _ => false,
+    };
+    if let Some(code) = exit.as_ref().and_then(|e| e["exit_code"].as_i64())
+        && exit_newer
+        && code != i64::from(exit_code::OK)
+        && code != i64::from(exit_code::INTERRUPTED)
+    {
+        let line = exit
+            .as_ref()
+            .and_then(|e| e["last_line"].as_str())
+            .unwrap_or("")
+            .to_string();
+        return RunState::Failed {
+            exit_code: i32::try_from(code).ok(),
+            env_step,
+            line,
+        };
+    }
+    match state {
+        "interrupted" => RunState::Interrupted {
+            env_step: env_step.unwrap_or(0),
+            by: status
+                .as_ref()
+                .and_then(|s| s["by"].as_str())
+                .unwrap_or("a signal")
+                .to_string(),
+        },
+        "complete" => RunState::Interrupted {
+            env_step: env_step.unwrap_or(0),
+            by: format!(
+                "completion at a smaller budget (max_env_steps is now {})",
+                job.cfg.max_env_steps
+            ),
+        },
+        "running" => RunState::Failed {
+            exit_code: None,
+            env_step,
+            line: "the process died without a final checkpoint (SIGKILL, out of memory, a \
+                   dead node?); rerunning resumes from its last checkpoint"
+                .into(),
+        },
+        _ => RunState::NotStarted,
+    }
+}
+
+/// `--status`: one line per run (index, state, env steps done/total, run directory, detail),
+/// tab-separated, then the totals.
+pub fn status_report(jobs: &[Job], states: &[RunState]) -> String {
+    let mut out = String::from("index\tstate\tenv_steps\trun_dir\tdetail\n");
+    let mut counts = [0usize; 5];
+    for (j, st) in jobs.iter().zip(states) {
+        let k = match st {
+            RunState::Done { .. } => 0,
+            RunState::Running { .. } => 1,
+            RunState::Interrupted { .. } => 2,
+            RunState::Failed { .. } => 3,
+            RunState::NotStarted => 4,
+        };
+        counts[k] += 1;
+        let step = st.env_step().map_or("-".to_string(), |t| t.to_string());
+        out += &format!(
+            "{}\t{}\t{step}/{}\t{}\t{}\n",
+            j.index,
+            st.label(),
+            j.cfg.max_env_steps,
+            j.run_dir.display(),
+            st.detail()
+        );
+    }
+    out += &format!(
+        "total {}: {} done, {} running, {} interrupted, {} failed, {} not started\n",
+        jobs.len(),
+        counts[0],
+        counts[1],
+        counts[2],
+        counts[3],
+        counts[4]
+    );
+    out
+}
+
+/// The one-line JSON value of a state (for `--status --json`).
+pub fn state_json(job: &Job, st: &RunState) -> Value {
+    json!({
+        "index": job.index,
+        "run_dir": job.run_dir.display().to_string(),
+        "state": st.label(),
+        "env_step": st.env_step(),
+        "max_env_steps": job.cfg.max_env_steps,
+        "detail": st.detail(),
+        "exit_code": match st { RunState::Failed { exit_code, .. } => *exit_code, _ => None },
+    })
 }
 
 #[cfg(test)]

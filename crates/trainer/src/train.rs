@@ -20,6 +20,7 @@ use crate::checkpoint::{Checkpoint, LoopState};
 use crate::config::{Config, Exploration, algo_name};
 use crate::error::{Result, TrainError};
 use crate::expert::{self, BatchBuffers, ExpertData, encode_obs};
+use crate::lock::{self, RunLock};
 use crate::metrics::{LOSS_COLUMNS, MetricsWriter, Row};
 use crate::policy::{self, PolicyFile, Rollouts};
 use crate::registry::EnvRegistry;
@@ -270,11 +271,20 @@ impl Run {
 /// Train (or resume) the run `cfg` describes. The library entry point; the CLI calls this.
 pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Result<Outcome> {
     cfg.validate()?;
+    if opts.handle_signals {
+        // From the start, so that a signal during setup (Slurm may warn at any time) stops the
+        // run at its first step with a checkpoint instead of killing it. A signal that stopped
+        // an earlier run in this process does not stop this one.
+        signals::clear();
+        signals::install();
+    }
     let dir_path = opts
         .run_dir
         .clone()
         .unwrap_or_else(|| cfg.run_dir_for(opts.config_path.as_deref()));
     let dir = RunDir::create(&dir_path)?;
+    // One writer per run directory, until this function returns.
+    let _lock = RunLock::acquire(&dir_path)?;
     // A complete run is done unless the config raised `max_env_steps` (train longer).
     if dir.completed_at()?.is_some_and(|t| t >= cfg.max_env_steps) && dir.checkpoint().is_file() {
         return Ok(Outcome::AlreadyComplete { run_dir: dir_path });
@@ -407,11 +417,6 @@ pub fn train(cfg: &Config, opts: &TrainOptions, registry: &EnvRegistry) -> Resul
         session_wall_base,
         log: opts.log,
     };
-    if opts.handle_signals {
-        // A signal that stopped an earlier run in this process does not stop this one.
-        signals::clear();
-        signals::install();
-    }
     run.dir.write_status(
         "running",
         run.state.env_step,
@@ -759,16 +764,49 @@ fn write_meta(dir: &RunDir, cfg: &Config, env: &dyn Env, expert: &ExpertData) ->
         "expert_rows_with_absorbing": expert.len(),
         "started_unix": rundir::unix_time(),
         "command_line": std::env::args().collect::<Vec<_>>(),
-        "sessions": [ { "started_unix": rundir::unix_time(), "from_env_step": 0 } ],
+        "trainer_binary": trainer_binary(),
+        "sessions": [ session(0) ],
     });
     dir.write_json("meta.json", &meta)
+}
+
+/// The absolute path of the running trainer binary (as the OS reports it).
+fn trainer_binary() -> String {
+    std::env::current_exe().map_or_else(|_| "unknown".into(), |p| p.display().to_string())
+}
+
+/// One entry of meta.json's `sessions`: when, from where, by which binary, revision, process
+/// and command (a run may span hosts, Slurm jobs, binaries and budgets).
+fn session(from_env_step: u64) -> serde_json::Value {
+    let mut v = json!({
+        "started_unix": rundir::unix_time(),
+        "from_env_step": from_env_step,
+        "host": lock::hostname(),
+        "pid": std::process::id(),
+        "trainer_binary": trainer_binary(),
+        "git_revision": rundir::GIT_REVISION,
+        "command_line": std::env::args().collect::<Vec<_>>(),
+    });
+    if let (Some(job), Some(m)) = (lock::slurm_job_id(), v.as_object_mut()) {
+        m.insert("slurm_job_id".into(), json!(job));
+        for (key, var) in [
+            ("slurm_array_job_id", "SLURM_ARRAY_JOB_ID"),
+            ("slurm_array_task_id", "SLURM_ARRAY_TASK_ID"),
+            ("slurm_restart_count", "SLURM_RESTART_COUNT"),
+        ] {
+            if let Ok(val) = std::env::var(var) {
+                m.insert(key.into(), json!(val));
+            }
+        }
+    }
+    v
 }
 
 /// Record a resumed session in meta.json.
 fn note_session(dir: &RunDir, env_step: u64) -> Result<()> {
     if let Some(mut meta) = dir.read_json("meta.json")? {
         if let Some(list) = meta.get_mut("sessions").and_then(|s| s.as_array_mut()) {
-            list.push(json!({ "started_unix": rundir::unix_time(), "from_env_step": env_step }));
+            list.push(session(env_step));
         }
         dir.write_json("meta.json", &meta)?;
     }
