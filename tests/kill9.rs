@@ -209,8 +209,12 @@ fn a_second_trainer_on_the_same_run_directory_is_refused() {
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("in use by another trainer"), "{stderr}");
+    assert_eq!(
+        out.status.code(),
+        Some(trainer::exit_code::LOCKED),
+        "{stderr}"
+    );
+    assert!(stderr.contains("is in use by"), "{stderr}");
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(first.id() as libc::pid_t, libc::SIGKILL) };
     first.wait().unwrap();

@@ -15,6 +15,8 @@ pub mod exit_code {
     /// A write failed for lack of space (ENOSPC, EDQUOT, or EFBIG past a file-size limit). The
     /// previous checkpoint is intact; free space and rerun the same command to resume.
     pub const STORAGE: i32 = 4;
+    /// The run directory is locked by another live process (its `lock` file names it).
+    pub const LOCKED: i32 = 5;
     /// Stopped by SIGINT/SIGTERM (or the `--stop-after-env-steps` hook) after writing a
     /// checkpoint; rerunning the same command resumes.
     pub const INTERRUPTED: i32 = 130;
@@ -66,6 +68,13 @@ pub enum TrainError {
         checkpoint: String,
     },
     #[error(
+        "run directory {path} is in use by {holder} (lock file {path}/lock): wait for it to \
+         finish; if that process is gone (another host, a dead node), delete the lock file"
+    )]
+    Locked { path: PathBuf, holder: String },
+    #[error("sbatch: {message}")]
+    Sbatch { message: String },
+    #[error(
         "diverged at env step {env_step}, update {update}: {message} \
          (last good checkpoint: {last_checkpoint})"
     )]
@@ -91,6 +100,7 @@ impl TrainError {
             TrainError::Diverged { .. } => exit_code::DIVERGED,
             TrainError::StorageFull { .. } => exit_code::STORAGE,
             TrainError::Io { source, .. } if is_out_of_space(source) => exit_code::STORAGE,
+            TrainError::Locked { .. } => exit_code::LOCKED,
             _ => exit_code::ERROR,
         }
     }
