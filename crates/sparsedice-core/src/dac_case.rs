@@ -76,12 +76,7 @@ impl DacCase {
             path: p.clone(),
             why,
         };
-        let dims2 = |k: &str| -> Result<(usize, usize), CoreError> {
-            match arrays.get(k) {
-                Some(a) if a.shape.len() == 2 => Ok((a.shape[0], a.shape[1])),
-                _ => Err(bad(format!("key '{k}' missing or not 2-D"))),
-            }
-        };
+        let dims2 = |k: &str| npz::dims2(&arrays, k, &p);
         let (n, obs) = dims2("expert_s")?;
         let (_, act) = dims2("expert_a")?;
         let (m, _) = dims2("sac_s")?;

@@ -77,6 +77,21 @@ pub fn read(path: &Path) -> Result<BTreeMap<String, Array>, CoreError> {
     Ok(out)
 }
 
+/// The two dimensions of 2-D array `key` of a case file (`path` for the error).
+pub fn dims2(
+    arrays: &BTreeMap<String, Array>,
+    key: &str,
+    path: &str,
+) -> Result<(usize, usize), CoreError> {
+    match arrays.get(key) {
+        Some(a) if a.shape.len() == 2 => Ok((a.shape[0], a.shape[1])),
+        _ => Err(CoreError::Npz {
+            path: path.to_string(),
+            why: format!("key '{key}' missing or not 2-D"),
+        }),
+    }
+}
+
 /// Writes the arrays as an uncompressed npz.
 pub fn write(path: &Path, arrays: &BTreeMap<String, Array>) -> Result<(), CoreError> {
     let f = File::create(path).map_err(|e| err(path, format!("cannot create: {e}")))?;
