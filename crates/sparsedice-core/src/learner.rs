@@ -40,6 +40,71 @@ pub struct Batch<'a> {
     pub sac_s2: &'a [f32],
 }
 
+/// A random batch that owns its arrays, for timing updates (`updatebench`, `trainer sweep
+/// --dry-run`): states N(0, 1), actions U(−1, 1); the SAC rows are the replay rows with the
+/// absorbing flag (last column) cleared, so DAC's actor loss sees every row.
+#[derive(Clone, Debug)]
+pub struct SyntheticBatch {
+    es: Vec<f32>,
+    ea: Vec<f32>,
+    es2: Vec<f32>,
+    ca: Vec<f32>,
+    rs: Vec<f32>,
+    ra: Vec<f32>,
+    rs2: Vec<f32>,
+    ss: Vec<f32>,
+}
+
+impl SyntheticBatch {
+    /// `b` rows of width `obs` (absorbing flag included) and `act`.
+    pub fn new(obs: usize, act: usize, b: usize, seed: u64) -> Self {
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let mut normal =
+            |n: usize| -> Vec<f32> { (0..n).map(|_| rng.sample(StandardNormal)).collect() };
+        let (es, es2, rs, rs2) = (
+            normal(b * obs),
+            normal(b * obs),
+            normal(b * obs),
+            normal(b * obs),
+        );
+        let mut rng = Pcg64::seed_from_u64(seed.wrapping_add(1));
+        let mut unif =
+            |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
+        let (ea, ra, ca) = (unif(b * act), unif(b * act), unif(b * act));
+        let mut ss = rs.clone();
+        for row in ss.chunks_exact_mut(obs.max(1)) {
+            if let Some(flag) = row.last_mut() {
+                *flag = 0.0;
+            }
+        }
+        SyntheticBatch {
+            es,
+            ea,
+            es2,
+            ca,
+            rs,
+            ra,
+            rs2,
+            ss,
+        }
+    }
+
+    pub fn batch(&self) -> Batch<'_> {
+        Batch {
+            expert_s: &self.es,
+            expert_a: &self.ea,
+            expert_s2: &self.es2,
+            expert_contrast_a: &self.ca,
+            rb_s: &self.rs,
+            rb_a: &self.ra,
+            rb_s2: &self.rs2,
+            sac_s: &self.ss,
+            sac_a: &self.ra,
+            sac_s2: &self.rs2,
+        }
+    }
+}
+
 /// Values of one update (unweighted terms; `None` = term disabled).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct UpdateStats {

@@ -40,7 +40,7 @@ pub use config::{
 };
 pub use dac::DacStats;
 pub use error::CoreError;
-pub use learner::{Batch, Learner, UpdateStats};
+pub use learner::{Batch, Learner, SyntheticBatch, UpdateStats};
 pub use nn::Mlp;
 pub use plan::{SD_TERM_NAMES, Terms};
 pub use ratio::RatioStats;

@@ -17,6 +17,8 @@ pub mod checkpoint;
 pub mod config;
 mod count;
 pub mod error;
+pub mod estimate;
+pub mod experiment;
 pub mod expert;
 mod failpoint;
 pub mod lock;

@@ -41,8 +41,16 @@ enum Cmd {
 #[derive(Args)]
 #[command(group(clap::ArgGroup::new("mode").multiple(false)))]
 struct SweepArgs {
-    /// YAML config file shared by every run.
+    /// YAML config file shared by every run, or an experiment file (`experiments/*.yaml`,
+    /// with its own grid, seeds and scales).
     config: PathBuf,
+    /// Experiment files: the scale to run (default `reduced`; e.g. `paper`).
+    #[arg(long)]
+    scale: Option<String>,
+    /// Experiment files: copy every finished run into DIR/<experiment>/<scale>/<run>/ (the
+    /// committed results store that `cargo xtask figures` draws from).
+    #[arg(long, value_name = "DIR")]
+    results: Option<PathBuf>,
     /// One swept key and its values: `--grid sampler.t=20,100` (repeat for a product). Values
     /// are split at commas, so sweep nested keys (`sampler.t`), not whole mappings.
     #[arg(long = "grid", value_name = "KEY=V1,V2,...")]
@@ -80,6 +88,9 @@ struct SweepArgs {
     /// exit code and last log line, not started), and the totals.
     #[arg(long, group = "mode")]
     status: bool,
+    /// With --results: copy the finished runs into the results store and run nothing.
+    #[arg(long, group = "mode", requires = "results")]
+    publish: bool,
     /// With --status: one JSON object per run.
     #[arg(long, requires = "status")]
     json: bool,
@@ -380,8 +391,29 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
         seeds: a.seeds.clone(),
         demos_dir: a.demos_dir.clone(),
         out_dir: a.out_dir.clone(),
+        scale: a.scale.clone(),
     };
+    let experiment = trainer::sweep::experiment(&spec)?;
+    if a.results.is_some() && experiment.is_none() {
+        return Err(TrainError::Invalid {
+            key: "--results",
+            message: format!(
+                "is for experiment files; {} is a training config",
+                a.config.display()
+            ),
+        });
+    }
     let jobs = trainer::sweep::jobs(&spec)?;
+    let publish = |jobs: &[trainer::sweep::Job]| -> Result<(), TrainError> {
+        if let (Some(exp), Some(results)) = (&experiment, &a.results) {
+            let n = trainer::sweep::publish_done(exp, jobs, results)?;
+            eprintln!(
+                "sweep: {n} finished runs new or changed in {}",
+                exp.dir(results).display()
+            );
+        }
+        Ok(())
+    };
     let program = std::env::current_exe().map_err(|e| TrainError::io(Path::new("trainer"), e))?;
     if a.list {
         for j in &jobs {
@@ -395,7 +427,13 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
         return Ok(exit_code::OK);
     }
     if let Some(i) = a.index {
-        return run_index(&jobs, i);
+        let code = run_index(&jobs, i)?;
+        if code == exit_code::OK
+            && let Some(job) = jobs.get(i)
+        {
+            publish(std::slice::from_ref(job))?;
+        }
+        return Ok(code);
     }
     if a.status {
         let states: Vec<_> = jobs.iter().map(trainer::sweep::run_state).collect();
@@ -408,6 +446,10 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
         }
         return Ok(exit_code::OK);
     }
+    if a.publish {
+        publish(&jobs)?;
+        return Ok(exit_code::OK);
+    }
     if a.slurm {
         return run_slurm(&a, &spec, &jobs, &program);
     }
@@ -415,6 +457,7 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
         for j in &jobs {
             println!("{}\ttrainer {}", j.run_dir.display(), j.args.join(" "));
         }
+        print_estimate(&jobs, a.jobs.unwrap_or(1))?;
         return Ok(exit_code::OK);
     }
     let parallel = a.jobs.unwrap_or(1);
@@ -438,6 +481,7 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
         }
     }
     print!("{}", trainer::summary::markdown(&runs));
+    publish(&jobs)?;
     Ok(if trainer::signals::pending().is_some() {
         exit_code::INTERRUPTED
     } else if failed > 0 {
@@ -445,6 +489,53 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
     } else {
         exit_code::OK
     })
+}
+
+/// `sweep --dry-run`: what the runs not yet done will cost, from rates measured now.
+fn print_estimate(jobs: &[trainer::sweep::Job], parallel: usize) -> Result<(), TrainError> {
+    use trainer::sweep::RunState;
+    let mut left = Vec::new();
+    let mut done = 0;
+    for j in jobs {
+        let st = trainer::sweep::run_state(j);
+        if matches!(st, RunState::Done { .. }) {
+            done += 1;
+        } else {
+            left.push((&j.cfg, st.env_step().unwrap_or(0)));
+        }
+    }
+    eprintln!(
+        "estimate: measuring update and env-step rates on this machine ({})...",
+        trainer::estimate::cpu_model()
+    );
+    let e = trainer::estimate::estimate(&left, &EnvRegistry::builtin())?;
+    println!(
+        "estimate: {} runs, {done} done, {} to run: {:.3e} updates, {:.3e} env steps, \
+         at most {:.3e} evaluation steps",
+        jobs.len(),
+        e.runs,
+        e.work.updates as f64,
+        e.work.env_steps as f64,
+        e.work.eval_steps as f64
+    );
+    for (r, n, secs) in &e.kinds {
+        println!(
+            "estimate:   {:<48} {n:>4} runs  {:>8.1} updates/s per core  {:>6.1} µs per env step  {:>7.2} core-h",
+            r.label,
+            1.0 / r.update_core_s,
+            1e6 * r.step_s,
+            secs / 3600.0
+        );
+    }
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    println!(
+        "estimate: {:.2} core-hours on {} (evaluations counted at full episode length: an \
+         upper bound); about {:.2} h of wall time with --jobs {parallel} if {cpus} cores are free",
+        e.core_s / 3600.0,
+        trainer::estimate::cpu_model(),
+        e.core_s / 3600.0 / parallel.clamp(1, cpus) as f64
+    );
+    Ok(())
 }
 
 /// `sweep --index N`: run N, in this process (so a scheduler's signal reaches the training
@@ -549,7 +640,13 @@ fn run_slurm(
         .map_or("sweep".to_string(), |s| s.to_string_lossy().into_owned());
     let script_spec = trainer::slurm::ScriptSpec {
         program: program.to_path_buf(),
-        sweep_args: trainer::sweep::spec_args(spec, &cwd),
+        sweep_args: {
+            let mut args = trainer::sweep::spec_args(spec, &cwd);
+            if let Some(r) = &a.results {
+                args.extend(["--results".into(), cwd.join(r).display().to_string()]);
+            }
+            args
+        },
         workdir: cwd.clone(),
         log_dir: sweep_dir.join("slurm"),
         job_name: format!("sweep-{stem}"),

@@ -14,6 +14,7 @@
 
 use crate::config::Config;
 use crate::error::{Result, TrainError, exit_code};
+use crate::experiment::Experiment;
 use crate::lock::{self, LockHolder};
 use crate::rundir::RunDir;
 use serde_json::{Value, json};
@@ -34,6 +35,8 @@ pub struct SweepSpec {
     pub seeds: Vec<u64>,
     pub demos_dir: Option<PathBuf>,
     pub out_dir: Option<PathBuf>,
+    /// `config` is an experiment file: the scale to run (`None`: its default).
+    pub scale: Option<String>,
 }
 
 /// One run of the sweep.
@@ -46,6 +49,8 @@ pub struct Job {
     pub args: Vec<String>,
     /// The resolved config that command trains.
     pub cfg: Config,
+    /// Its place in an experiment (sweeps of experiment files only).
+    pub labels: Option<crate::experiment::RunLabels>,
 }
 
 impl Job {
@@ -92,6 +97,9 @@ pub fn spec_args(spec: &SweepSpec, cwd: &Path) -> Vec<String> {
     if !spec.seeds.is_empty() {
         let seeds: Vec<String> = spec.seeds.iter().map(u64::to_string).collect();
         args.extend(["--seeds".into(), seeds.join(",")]);
+    }
+    if let Some(s) = &spec.scale {
+        args.extend(["--scale".into(), s.clone()]);
     }
     if let Some(d) = &spec.demos_dir {
         args.extend(["--demos-dir".into(), abs(d)]);
@@ -149,8 +157,98 @@ pub fn parse_grid(arg: &str) -> Result<(String, Vec<String>)> {
     Ok((key.trim().to_string(), values))
 }
 
+/// The experiment `spec.config` is, if it is an experiment file (at `spec.scale`); refuses
+/// the options an experiment sets itself, and `--scale` for a plain config.
+pub fn experiment(spec: &SweepSpec) -> Result<Option<Experiment>> {
+    if !crate::experiment::is_experiment_file(&spec.config)? {
+        if spec.scale.is_some() {
+            return Err(TrainError::Invalid {
+                key: "--scale",
+                message: format!(
+                    "{} is a training config, not an experiment file (no `experiment:` key)",
+                    spec.config.display()
+                ),
+            });
+        }
+        return Ok(None);
+    }
+    for (given, flag) in [
+        (!spec.grid.is_empty(), "--grid"),
+        (!spec.sets.is_empty(), "--set"),
+        (!spec.seeds.is_empty(), "--seeds"),
+    ] {
+        if given {
+            return Err(TrainError::Invalid {
+                key: "sweep",
+                message: format!(
+                    "{flag} is for sweeps of a config; the experiment file {} sets its own grid, \
+                     overrides and seeds per scale (edit it, or add a scale)",
+                    spec.config.display()
+                ),
+            });
+        }
+    }
+    Experiment::load(&spec.config, spec.scale.as_deref()).map(Some)
+}
+
+/// The jobs of an experiment: `<out_dir>/<experiment>/<scale>/<values>-s<seed>`.
+fn experiment_jobs(spec: &SweepSpec, exp: &Experiment) -> Result<Vec<Job>> {
+    if exp.len() > MAX_RUNS {
+        return Err(TrainError::Invalid {
+            key: "sweep",
+            message: format!(
+                "{} has {} runs at scale `{}`, more than {MAX_RUNS}; split it",
+                spec.config.display(),
+                exp.len(),
+                exp.scale
+            ),
+        });
+    }
+    let out = spec
+        .out_dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs"));
+    let dir = exp.dir(&out);
+    let mut jobs = Vec::new();
+    for run in exp.runs()? {
+        let run_dir = dir.join(&run.name);
+        let mut cfg = run.cfg;
+        cfg.out_dir = out.clone();
+        if let Some(d) = &spec.demos_dir {
+            cfg.demos_dir = d.clone();
+        }
+        let mut args = vec![run.config.display().to_string()];
+        for s in &run.sets {
+            args.extend(["--set".into(), s.clone()]);
+        }
+        args.extend([
+            "--seed".into(),
+            cfg.seed.to_string(),
+            "--run-dir".into(),
+            run_dir.display().to_string(),
+            "-q".into(),
+        ]);
+        if let Some(d) = &spec.demos_dir {
+            args.extend(["--demos-dir".into(), d.display().to_string()]);
+        }
+        jobs.push(Job {
+            index: jobs.len(),
+            run_dir,
+            args,
+            cfg,
+            labels: Some(run.labels),
+        });
+    }
+    Ok(jobs)
+}
+
 /// Every run of the sweep, resolved and validated (a bad key or value fails here, naming it).
+/// `spec.config` may be a training config (the grid is `spec.grid` × `spec.seeds`) or an
+/// experiment file (see [`crate::experiment`]).
 pub fn jobs(spec: &SweepSpec) -> Result<Vec<Job>> {
+    if let Some(exp) = experiment(spec)? {
+        return experiment_jobs(spec, &exp);
+    }
     // Count before building: a few long grids multiply into more runs than memory holds.
     let runs = spec
         .grid
@@ -233,10 +331,27 @@ pub fn jobs(spec: &SweepSpec) -> Result<Vec<Job>> {
                 run_dir,
                 args,
                 cfg: cfg.clone(),
+                labels: None,
             });
         }
     }
     Ok(out)
+}
+
+/// `--results DIR`: copies every finished run of an experiment's sweep into the results store
+/// (see [`crate::experiment::publish`]); returns how many were new or changed. Runs not done
+/// are left out; a stored run of a different config under the same name is an error.
+pub fn publish_done(exp: &Experiment, jobs: &[Job], results: &Path) -> Result<usize> {
+    let mut changed = 0;
+    for job in jobs {
+        let Some(labels) = &job.labels else { continue };
+        if matches!(run_state(job), RunState::Done { .. })
+            && crate::experiment::publish(exp, results, &job.run_dir, &job.cfg, labels)?
+        {
+            changed += 1;
+        }
+    }
+    Ok(changed)
 }
 
 /// Runs `jobs` with `program` (the `trainer` binary), `parallel` at a time; returns each job's
@@ -609,6 +724,7 @@ mod tests {
             seeds: vec![0, 1],
             demos_dir: Some("demos".into()),
             out_dir: None,
+            scale: None,
         };
         let all = jobs(&spec).unwrap();
         let names: Vec<String> = all

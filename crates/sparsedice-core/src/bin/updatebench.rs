@@ -8,11 +8,8 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Parser, ValueEnum};
-use rand::{RngExt, SeedableRng};
-use rand_distr::StandardNormal;
-use rand_pcg::Pcg64;
 use sparsedice_core::prof::{PHASES, flops};
-use sparsedice_core::{Algo, Batch, HyperParams, Learner};
+use sparsedice_core::{Algo, HyperParams, Learner, SyntheticBatch};
 
 #[derive(Clone, Copy, ValueEnum)]
 enum AlgoArg {
@@ -99,37 +96,8 @@ fn main() -> ExitCode {
         }
     };
     let b = a.batch;
-    let mut rng = Pcg64::seed_from_u64(1);
-    let mut normal =
-        |n: usize| -> Vec<f32> { (0..n).map(|_| rng.sample(StandardNormal)).collect() };
-    let (es, es2, rs, rs2) = (
-        normal(b * obs),
-        normal(b * obs),
-        normal(b * obs),
-        normal(b * obs),
-    );
-    let mut rng = Pcg64::seed_from_u64(2);
-    let mut unif =
-        |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
-    let (ea, ra, ca) = (unif(b * act), unif(b * act), unif(b * act));
-    // DAC's SAC rows: the same replay rows with the absorbing flag (last column) cleared, so
-    // the actor loss sees every row.
-    let mut ss = rs.clone();
-    for row in ss.chunks_exact_mut(obs) {
-        row[obs - 1] = 0.0;
-    }
-    let batch = Batch {
-        expert_s: &es,
-        expert_a: &ea,
-        expert_s2: &es2,
-        expert_contrast_a: &ca,
-        rb_s: &rs,
-        rb_a: &ra,
-        rb_s2: &rs2,
-        sac_s: &ss,
-        sac_a: &ra,
-        sac_s2: &rs2,
-    };
+    let data = SyntheticBatch::new(obs, act, b, 1);
+    let batch = data.batch();
     for _ in 0..a.warmup {
         if let Err(e) = learner.update(&batch) {
             eprintln!("error: {e}");

@@ -1,0 +1,50 @@
+# Fig. 3 of the paper: SparseDice against ValueDICE under the same subsampling, with BC, DAC and
+# the project's recommended method (SparseDice + a penalty on ν's slope in the state) beside.
+# `trainer sweep experiments/fig3.yaml [--scale paper] [--jobs N] --results results`
+experiment: fig3
+title: "Fig. 3: SparseDice, ValueDICE, BC and DAC from 10 sparse trajectories"
+claim: "Under the same subsampling SparseDice is more stable than ValueDICE (it does not collapse)."
+config: configs/{env}-{method}.yaml
+# Measured by `trainer eval` of the shared experts, 10 episodes (README, "Environments").
+expert_return: {Hopper: 3722.0, HalfCheetah: 4145.3, Walker2d: 5385.9, Ant: 4797.6}
+set: {num_trajectories: 10}
+axes:
+  env: [hopper, halfcheetah, walker2d, ant]
+  method:
+    bc: {}
+    valuedice: {}
+    sparsedice-paper: {}
+    dac: {}
+    sparsedice: {}
+  sampler:
+    p20: {sampler: {kind: periodic, t: 20, offset: random}}
+    p100: {sampler: {kind: periodic, t: 100, offset: random}}
+labels:
+  bc: BC
+  valuedice: ValueDICE
+  sparsedice-paper: SparseDice (paper)
+  dac: DAC
+  sparsedice: SparseDice + state slope
+  p20: Periodic(20), ≈500 examples
+  p100: Periodic(100), ≈100 examples
+  hopper: Hopper
+  halfcheetah: HalfCheetah
+figure: {x: env_step, rows: sampler, cols: env, series: method}
+scales:
+  # Fits this machine (2 cores): the DICE methods at hidden 64 and 8k env steps; BC (offline)
+  # at its reference size for 40k updates; DAC at the reference size to 20k env steps (by
+  # which it should reach 80% of the expert on Hopper).
+  reduced:
+    seeds: [0, 1, 2]
+    set: {max_env_steps: 8000, eval_interval: 500}
+    axes:
+      env: [hopper, halfcheetah]
+      method:
+        bc: {}
+        valuedice: {learner.hidden: 64}
+        sparsedice-paper: {learner.hidden: 64}
+        dac: {max_env_steps: 20000, eval_interval: 1000}
+        sparsedice: {learner.hidden: 64}
+  # The paper's: 4 envs, 10 seeds, 1e5 env steps × 5 updates at hidden 256 (the configs').
+  paper:
+    seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

@@ -1,0 +1,33 @@
+# Beyond the paper: the fewest examples at which the recommended method still reaches 80% of
+# the expert (Hopper, 10 trajectories, Periodic(t) for t = 20 … 500: 500 down to 20 examples).
+experiment: frontier
+title: "Frontier: SparseDice + state slope from 500 down to 20 examples (Hopper)"
+claim: "(Not the paper's.) The recommended method reaches 80% of the expert down to some example count; which one?"
+config: configs/{env}-{method}.yaml
+expert_return: {Hopper: 3722.0, HalfCheetah: 4145.3, Walker2d: 5385.9, Ant: 4797.6}
+set: {num_trajectories: 10}
+axes:
+  env: [hopper]
+  method: [sparsedice, dac]
+  t:
+    t20: {sampler: {kind: periodic, t: 20, offset: random}}
+    t50: {sampler: {kind: periodic, t: 50, offset: random}}
+    t100: {sampler: {kind: periodic, t: 100, offset: random}}
+    t200: {sampler: {kind: periodic, t: 200, offset: random}}
+    t500: {sampler: {kind: periodic, t: 500, offset: random}}
+labels:
+  sparsedice: SparseDice + state slope
+  dac: DAC
+  t20: Periodic(20), 500 examples
+  t50: Periodic(50), 200
+  t100: Periodic(100), 100
+  t200: Periodic(200), 50
+  t500: Periodic(500), 20
+figure: {x: env_step, cols: method, series: t}
+scales:
+  reduced:
+    seeds: [0, 1, 2]
+    set: {max_env_steps: 8000, eval_interval: 500}
+    axes: {method: {sparsedice: {learner.hidden: 64}}}
+  paper:
+    seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
