@@ -143,19 +143,33 @@ fn fmt_tick(v: f64, thousands: bool) -> String {
     }
 }
 
-/// The SVG: one line per series (band when it has several runs), optional horizontal
-/// reference lines `(y, label)` (e.g. the expert's return), axes with ticks, and a legend.
-pub fn render(series: &[Series], hlines: &[(f64, String)], title: &str, x_label: &str) -> String {
-    // The legend's width follows the longest label (about 7 px per character at 12 px).
-    let longest = series
-        .iter()
-        .map(|s| s.label.chars().count() + if s.runs > 1 { 10 } else { 0 })
-        .max()
-        .unwrap_or(0);
-    let mr = 60.0 + 7.0 * longest as f64;
-    let (w, h, ml, mt, mb) = (570.0 + mr, 440.0, 70.0, 36.0, 50.0);
-    let (pw, ph) = (w - ml - mr, h - mt - mb);
-    let pts = series.iter().flat_map(|s| s.points.iter());
+/// Where a panel's plot area lies in the SVG (its ticks, labels and title go around it).
+#[derive(Clone, Copy, Debug)]
+pub struct Area {
+    pub x: f64,
+    pub y: f64,
+    pub w: f64,
+    pub h: f64,
+}
+
+/// The colour of series number `k` (the same `k` gets the same colour in every panel).
+pub fn color(k: usize) -> &'static str {
+    COLORS[k % COLORS.len()]
+}
+
+/// Draws one panel into `o`: grid and ticks (its own scales), frame, axis labels, `title`
+/// above the area, dashed horizontal reference lines `(y, label)`, and each curve `(colour
+/// index, series)` as its mean line with a min–max band when it has several runs. No legend.
+pub fn panel(
+    o: &mut String,
+    a: Area,
+    title: &str,
+    x_label: &str,
+    curves: &[(usize, &Series)],
+    hlines: &[(f64, String)],
+) {
+    let (ml, mt, pw, ph) = (a.x, a.y, a.w, a.h);
+    let pts = curves.iter().flat_map(|(_, s)| s.points.iter());
     let xmax = pts.clone().map(|p| p.0).fold(1.0f64, f64::max);
     let ys = pts
         .flat_map(|p| [p.2, p.3])
@@ -164,18 +178,15 @@ pub fn render(series: &[Series], hlines: &[(f64, String)], title: &str, x_label:
     let ymin = ys.fold(0.0f64, f64::min);
     let sx = |x: f64| ml + pw * x / xmax;
     let sy = |y: f64| mt + ph * (1.0 - (y - ymin) / (ymax - ymin));
-    let mut o = String::new();
-    let _ = writeln!(
-        o,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
-    );
-    let _ = writeln!(o, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
-    let _ = writeln!(
-        o,
-        r#"<text x="{}" y="22" font-size="14" text-anchor="middle">{}</text>"#,
-        ml + pw / 2.0,
-        xml(title)
-    );
+    if !title.is_empty() {
+        let _ = writeln!(
+            o,
+            r#"<text x="{}" y="{}" font-size="14" text-anchor="middle">{}</text>"#,
+            ml + pw / 2.0,
+            mt - 14.0,
+            xml(title)
+        );
+    }
     let (xs, ysp) = (tick_step(xmax), tick_step(ymax - ymin));
     let mut t = 0.0;
     while t <= xmax * 1.0001 {
@@ -211,14 +222,23 @@ pub fn render(series: &[Series], hlines: &[(f64, String)], title: &str, x_label:
         o,
         r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
         ml + pw / 2.0,
-        h - 12.0,
+        mt + ph + 38.0,
         xml(x_label)
     );
     let _ = writeln!(
         o,
-        r#"<text transform="translate(18 {}) rotate(-90)" text-anchor="middle">evaluation return</text>"#,
+        r#"<text transform="translate({} {}) rotate(-90)" text-anchor="middle">evaluation return</text>"#,
+        ml - 52.0,
         mt + ph / 2.0
     );
+    if curves.is_empty() {
+        let _ = writeln!(
+            o,
+            r##"<text x="{}" y="{}" text-anchor="middle" fill="#999">no runs</text>"##,
+            ml + pw / 2.0,
+            mt + ph / 2.0
+        );
+    }
     for (y, label) in hlines {
         let _ = writeln!(
             o,
@@ -230,8 +250,8 @@ pub fn render(series: &[Series], hlines: &[(f64, String)], title: &str, x_label:
             xml(label)
         );
     }
-    for (k, s) in series.iter().enumerate() {
-        let c = COLORS[k % COLORS.len()];
+    for &(k, s) in curves {
+        let c = color(k);
         if s.runs > 1 {
             let mut band: Vec<String> = s
                 .points
@@ -260,29 +280,75 @@ pub fn render(series: &[Series], hlines: &[(f64, String)], title: &str, x_label:
             r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="2"/>"#,
             line.join(" ")
         );
-        let ly = mt + 14.0 + 18.0 * k as f64;
-        let runs = if s.runs > 1 {
-            format!(" ({} runs)", s.runs)
-        } else {
-            String::new()
-        };
+    }
+}
+
+/// Draws a legend, one `(colour index, text)` entry per line, from `(x, y)` down.
+pub fn legend(o: &mut String, x: f64, y: f64, entries: &[(usize, String)]) {
+    for (i, (k, text)) in entries.iter().enumerate() {
+        let ly = y + 18.0 * i as f64;
         let _ = writeln!(
             o,
-            r#"<line x1="{0}" y1="{1:.1}" x2="{2}" y2="{1:.1}" stroke="{c}" stroke-width="3"/><text x="{3}" y="{4:.1}">{5}{6}</text>"#,
-            ml + pw + 12.0,
+            r#"<line x1="{0}" y1="{1:.1}" x2="{2}" y2="{1:.1}" stroke="{c}" stroke-width="3"/><text x="{3}" y="{4:.1}">{5}</text>"#,
+            x,
             ly,
-            ml + pw + 32.0,
-            ml + pw + 38.0,
+            x + 20.0,
+            x + 26.0,
             ly + 4.0,
-            xml(&s.label),
-            runs
+            xml(text),
+            c = color(*k)
         );
     }
+}
+
+/// The legend's width for these texts (about 7 px per character at 12 px).
+pub fn legend_width(texts: impl IntoIterator<Item = usize>) -> f64 {
+    60.0 + 7.0 * texts.into_iter().max().unwrap_or(0) as f64
+}
+
+/// The opening of a self-contained SVG of `w` × `h` px on a white background.
+pub fn svg_open(o: &mut String, w: f64, h: f64) {
+    let _ = writeln!(
+        o,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = writeln!(o, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
+}
+
+/// The SVG: one line per series (band when it has several runs), optional horizontal
+/// reference lines `(y, label)` (e.g. the expert's return), axes with ticks, and a legend.
+pub fn render(series: &[Series], hlines: &[(f64, String)], title: &str, x_label: &str) -> String {
+    let entries: Vec<(usize, String)> = series
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            let runs = if s.runs > 1 {
+                format!(" ({} runs)", s.runs)
+            } else {
+                String::new()
+            };
+            (k, format!("{}{runs}", s.label))
+        })
+        .collect();
+    let mr = legend_width(entries.iter().map(|e| e.1.chars().count()));
+    let (w, h, ml, mt, mb) = (570.0 + mr, 440.0, 70.0, 36.0, 50.0);
+    let a = Area {
+        x: ml,
+        y: mt,
+        w: w - ml - mr,
+        h: h - mt - mb,
+    };
+    let mut o = String::new();
+    svg_open(&mut o, w, h);
+    let curves: Vec<(usize, &Series)> = series.iter().enumerate().collect();
+    panel(&mut o, a, title, x_label, &curves, hlines);
+    legend(&mut o, a.x + a.w + 12.0, a.y + 14.0, &entries);
     o.push_str("</svg>\n");
     o
 }
 
-fn xml(s: &str) -> String {
+/// Escapes text for SVG.
+pub fn xml(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

@@ -15,6 +15,10 @@ pub struct Row {
     pub label: String,
     /// Per seed: the mean of its last `last` evaluations.
     pub last_means: Vec<f64>,
+    /// Per seed: its final evaluation.
+    pub finals: Vec<f64>,
+    /// Per seed: its best evaluation.
+    pub bests: Vec<f64>,
     /// Env steps every run reached.
     pub env_steps: f64,
     /// First env step (shared by all runs) where the mean curve is ≥ 80% of `expert`.
@@ -27,6 +31,14 @@ pub struct Row {
 impl Row {
     pub fn mean(&self) -> f64 {
         self.last_means.iter().sum::<f64>() / self.last_means.len() as f64
+    }
+    /// The mean over seeds of each seed's final evaluation.
+    pub fn final_mean(&self) -> f64 {
+        self.finals.iter().sum::<f64>() / self.finals.len() as f64
+    }
+    /// The best evaluation of any seed.
+    pub fn best(&self) -> f64 {
+        self.bests.iter().copied().fold(f64::NEG_INFINITY, f64::max)
     }
     pub fn std(&self) -> f64 {
         let m = self.mean();
@@ -66,11 +78,29 @@ pub fn load_row(spec: &str, expert: f64, last: usize) -> Result<Row, PlotError> 
         .split_once('=')
         .filter(|(l, d)| !l.is_empty() && !d.is_empty())
         .ok_or_else(|| PlotError::Spec(spec.to_string()))?;
+    let dirs: Vec<&Path> = dirs.split(',').map(Path::new).collect();
+    row_of(label, &dirs, Some(expert), last)
+}
+
+/// The row of the runs in `dirs` (one per seed, at least one); no `first_80` without an expert.
+pub fn row_of(
+    label: &str,
+    dirs: &[impl AsRef<Path>],
+    expert: Option<f64>,
+    last: usize,
+) -> Result<Row, PlotError> {
     let mut curves = Vec::new();
     let mut walls = Vec::new();
-    for d in dirs.split(',') {
-        let m = Path::new(d).join("metrics.csv");
-        curves.push(read_curve(&m, "env_step")?);
+    for d in dirs {
+        let m = d.as_ref().join("metrics.csv");
+        let curve = read_curve(&m, "env_step")?;
+        if curve.is_empty() {
+            return Err(PlotError::Csv {
+                path: m,
+                message: "no evaluation rows".into(),
+            });
+        }
+        curves.push(curve);
         walls.push(wall_minutes(&m)?);
     }
     let last_means = curves
@@ -80,14 +110,24 @@ pub fn load_row(spec: &str, expert: f64, last: usize) -> Result<Row, PlotError> 
             tail.iter().map(|p| p.1).sum::<f64>() / tail.len().max(1) as f64
         })
         .collect();
+    let finals = curves
+        .iter()
+        .filter_map(|c| c.last().map(|p| p.1))
+        .collect();
+    let bests = curves
+        .iter()
+        .map(|c| c.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max))
+        .collect();
     let env_steps = curves
         .iter()
         .map(|c| c.last().map_or(0.0, |p| p.0))
         .fold(f64::INFINITY, f64::min);
-    let first_80 = combine(&curves)
-        .into_iter()
-        .find(|p| p.1 >= 0.8 * expert)
-        .map(|p| p.0);
+    let first_80 = expert.and_then(|expert| {
+        combine(&curves)
+            .into_iter()
+            .find(|p| p.1 >= 0.8 * expert)
+            .map(|p| p.0)
+    });
     let late_min = curves
         .iter()
         .flat_map(|c| {
@@ -98,6 +138,8 @@ pub fn load_row(spec: &str, expert: f64, last: usize) -> Result<Row, PlotError> 
     Ok(Row {
         label: label.to_string(),
         last_means,
+        finals,
+        bests,
         env_steps,
         first_80,
         late_min,
@@ -169,6 +211,8 @@ mod tests {
         let spec = format!("x={},{}", a.display(), b.display());
         let r = load_row(&spec, 100.0, 2).unwrap();
         assert_eq!(r.last_means, vec![80.0, 60.0]);
+        assert_eq!((r.finals.clone(), r.final_mean()), (vec![70.0, 30.0], 50.0));
+        assert_eq!((r.bests.clone(), r.best()), (vec![90.0, 90.0], 90.0));
         assert_eq!(r.mean(), 70.0);
         assert_eq!(r.std(), 10.0);
         // Mean curve: 10, 60, 90, 50 → first ≥ 80 at 200.
