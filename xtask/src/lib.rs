@@ -3,5 +3,6 @@
 
 pub mod bindings;
 pub mod fetch;
+pub mod figures;
 pub mod plot;
 pub mod table;
