@@ -8,6 +8,10 @@
 //!   learning curves from run directories (see `xtask::plot`).
 //! - `table LABEL=DIR[,DIR]... --expert R [--last N]`: a Markdown comparison table over seeds
 //!   (see `xtask::table`).
+//! - `figures [EXPERIMENT]... [--results DIR] [--out DIR]`: for each `<experiment>/<scale>` of the
+//!   results store (`results/<experiment>/<scale>/figure.json` and `<run>/run.json`), a grid of
+//!   learning-curve panels as `<experiment>-<scale>.svg` and `.png` and a Markdown table over
+//!   seeds as `.md`, with the runs' git revisions (see `xtask::figures`).
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -70,6 +74,19 @@ enum Task {
         /// Evaluations averaged per seed.
         #[arg(long, default_value_t = 5)]
         last: usize,
+    },
+    /// Figures of the results store: for each results/<experiment>/<scale>/ (figure.json and
+    /// one <run>/run.json per run), <experiment>-<scale>.svg, .png (2×) and .md in --out.
+    Figures {
+        /// Only these experiments (default: all of the store).
+        #[arg(value_name = "EXPERIMENT")]
+        experiments: Vec<String>,
+        /// The results store.
+        #[arg(long, value_name = "DIR", default_value = "results")]
+        results: PathBuf,
+        /// Where the figures go.
+        #[arg(long, value_name = "DIR", default_value = "docs/figures")]
+        out: PathBuf,
     },
     /// Regenerate crates/mujoco-sys/src/bindings.rs from MuJoCo's headers (bindgen + libclang).
     GenBindings {
@@ -175,6 +192,29 @@ fn main() -> ExitCode {
             match rows {
                 Ok(rows) => {
                     print!("{}", xtask::table::render(&rows, expert, last));
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Task::Figures {
+            experiments,
+            results,
+            out,
+        } => {
+            let fonts = xtask::figures::system_fonts();
+            let wrote = |p: &Path| println!("wrote {}", p.display());
+            match xtask::figures::figures(&results, &experiments, &out, fonts, wrote) {
+                Ok(w) => {
+                    if w.is_empty() {
+                        eprintln!(
+                            "note: no <experiment>/<scale>/figure.json in {}",
+                            results.display()
+                        );
+                    }
                     ExitCode::SUCCESS
                 }
                 Err(e) => {
