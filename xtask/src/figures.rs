@@ -687,7 +687,9 @@ pub fn figures(
             files.push((format!("{stem}.md"), markdown(&f).into_bytes()));
         }
     }
-    std::fs::create_dir_all(out).map_err(|e| at(out, e.to_string()))?;
+    if !files.is_empty() {
+        std::fs::create_dir_all(out).map_err(|e| at(out, e.to_string()))?;
+    }
     let mut written = Vec::new();
     for (name, bytes) in files {
         let path = out.join(&name);
