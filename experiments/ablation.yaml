@@ -31,7 +31,7 @@ axes:
     vd-t7-self-imitation: {learner.weights: {expert_contrastive: 0, rb_contrastive: 0, rb_expert: 0, expert_mean: 0, bellman: 0, bc: 0, self_imitation: 1}, learner.nu_sigmoid: false}
     vd-sigmoid: {learner.weights: {expert_contrastive: 0, rb_contrastive: 0, rb_expert: 0, expert_mean: 0, bellman: 0, bc: 0, self_imitation: 0}, learner.nu_sigmoid: true}
 # One panel: the table (docs/figures/ablation-<scale>.md) is the readable part.
-figure: {x: env_step, series: variant}
+figure: {x: env_step, cols: env, series: variant}
 scales:
   reduced:
     seeds: [0, 1, 2]

@@ -139,6 +139,8 @@ fn fmt_tick(v: f64, thousands: bool) -> String {
     if thousands && v != 0.0 && v % 1000.0 == 0.0 {
         format!("{}k", v / 1e3)
     } else {
+        // Ticks are multiples of 1, 2 or 5 × 10^k: round away float noise (0.6000000000000001).
+        let v = (v * 1e9).round() / 1e9;
         format!("{v}")
     }
 }
@@ -399,6 +401,7 @@ mod tests {
 
     #[test]
     fn ticks_are_round() {
+        assert_eq!(fmt_tick(3.0 * 0.2, true), "0.6");
         assert_eq!(tick_step(4000.0), 1000.0);
         assert_eq!(tick_step(35000.0), 10000.0);
         assert_eq!(tick_step(9.0), 2.0);

@@ -1,0 +1,198 @@
+//! Experiment files end to end: every committed `experiments/*.yaml` resolves at every scale;
+//! a tiny experiment runs through `trainer sweep --results`, is skipped when rerun, and the
+//! store refuses a run of another config under the same name; `--dry-run` prints an estimate.
+
+use sparsedice_tests::{datasets_dir, repo_root, scratch, trainer_bin};
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn sweep(cwd: &Path, args: &[&str]) -> Output {
+    Command::new(trainer_bin())
+        .current_dir(cwd)
+        .arg("sweep")
+        .args(args)
+        .args(["--demos-dir", datasets_dir().to_str().unwrap()])
+        .output()
+        .unwrap()
+}
+
+fn ok(o: &Output) -> String {
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// Run names (the last path component of `--list`'s second column).
+fn listed(out: &str) -> Vec<String> {
+    out.lines()
+        .filter_map(|l| l.split('\t').nth(1))
+        .filter_map(|d| d.rsplit('/').next())
+        .map(String::from)
+        .collect()
+}
+
+#[test]
+fn committed_experiments_resolve_at_every_scale() {
+    let root = repo_root();
+    let mut names = Vec::new();
+    for e in std::fs::read_dir(root.join("experiments")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "yaml") {
+            names.push(p.file_stem().unwrap().to_string_lossy().into_owned());
+        }
+    }
+    names.sort();
+    assert_eq!(
+        names,
+        ["ablation", "fig1", "fig2", "fig3", "fig4", "frontier"]
+    );
+    for name in &names {
+        let file = format!("experiments/{name}.yaml");
+        for scale in ["reduced", "paper"] {
+            let runs = listed(&ok(&sweep(&root, &[&file, "--scale", scale, "--list"])));
+            assert!(!runs.is_empty(), "{file} {scale}");
+            // Hopper everywhere, three seeds at least.
+            assert!(runs.iter().any(|r| r.starts_with("hopper-")), "{file}");
+            for s in 0..3 {
+                assert!(
+                    runs.iter().any(|r| r.ends_with(&format!("-s{s}"))),
+                    "{file}"
+                );
+            }
+        }
+        if ["fig1", "fig3"].contains(&name.as_str()) {
+            let runs = listed(&ok(&sweep(&root, &[&file, "--list"])));
+            assert!(
+                runs.iter().any(|r| !r.starts_with("hopper-")),
+                "{file}: one env"
+            );
+        }
+    }
+    let paper = listed(&ok(&sweep(
+        &root,
+        &["experiments/fig3.yaml", "--scale", "paper", "--list"],
+    )));
+    assert_eq!(paper.len(), 4 * 5 * 2 * 10);
+}
+
+#[test]
+fn a_tiny_experiment_runs_into_the_results_store() {
+    let dir = scratch("experiment");
+    let cfg = dir.join("base-bc.yaml");
+    std::fs::write(
+        &cfg,
+        "env: Hopper\nalgo: bc\nseed: 0\nnum_trajectories: 3\nsampler: {kind: periodic, t: 20}\n\
+         max_env_steps: 1000\nupdates_per_step: 1\nbatch_size: 32\neval_interval: 50\n\
+         eval_episodes: 1\ncheckpoint_interval: 100\nlearner: {hidden: 8}\n",
+    )
+    .unwrap();
+    let exp = dir.join("tiny.yaml");
+    let write_exp = |extra: &str| {
+        std::fs::write(
+            &exp,
+            format!(
+                "experiment: tiny\ntitle: Tiny\nclaim: None.\nconfig: '{}/base-{{method}}.yaml'\n\
+                 expert_return: {{Hopper: 3722.0}}\naxes:\n  method: [bc]\n  t:\n    t5: {{sampler.t: 5}}\n    t9: {{sampler.t: 9}}\n\
+                 figure: {{series: t}}\nscales:\n  reduced: {{seeds: [0], set: {{max_env_steps: 1000}}}}\n\
+                 \x20 tiny: {{seeds: [1, 2], set: {{max_env_steps: 100{extra}}}}}\n",
+                dir.display()
+            ),
+        )
+        .unwrap();
+    };
+    write_exp("");
+    let exp_s = exp.to_str().unwrap();
+    let args = [
+        exp_s,
+        "--scale",
+        "tiny",
+        "--results",
+        "store",
+        "--out-dir",
+        "runs",
+        "--jobs",
+        "2",
+    ];
+    let o = sweep(&dir, &args);
+    ok(&o);
+    let store = dir.join("store/tiny/tiny");
+    let figure: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(store.join("figure.json")).unwrap()).unwrap();
+    assert_eq!(figure["axes"]["t"], serde_json::json!(["t5", "t9"]));
+    assert_eq!(figure["series"], "t");
+    for t in ["t5", "t9"] {
+        for s in [1, 2] {
+            let run = store.join(format!("bc-{t}-s{s}"));
+            for f in [
+                "metrics.csv",
+                "losses.csv",
+                "config.yaml",
+                "meta.json",
+                "status.json",
+            ] {
+                assert!(run.join(f).is_file(), "{}", run.join(f).display());
+            }
+            assert!(!run.join("checkpoint.bin").exists());
+            let labels: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(run.join("run.json")).unwrap()).unwrap();
+            assert_eq!(labels["axes"]["t"], t);
+            assert_eq!(labels["seed"], s);
+            assert_eq!(labels["expert_return"], 3722.0);
+            // The stored metrics are the run's.
+            assert_eq!(
+                std::fs::read(run.join("metrics.csv")).unwrap(),
+                std::fs::read(dir.join(format!("runs/tiny/tiny/bc-{t}-s{s}/metrics.csv"))).unwrap()
+            );
+        }
+    }
+    // Rerun: every run is skipped and nothing in the store changes.
+    let o = sweep(&dir, &args);
+    ok(&o);
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("0 finished runs new or changed"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // The store holds a run of another config under the same name: refused, naming it.
+    let stored = store.join("bc-t5-s1/config.yaml");
+    let text = std::fs::read_to_string(&stored).unwrap();
+    std::fs::write(&stored, text.replace("batch_size: 32", "batch_size: 16")).unwrap();
+    let o = sweep(
+        &dir,
+        &[
+            exp_s,
+            "--scale",
+            "tiny",
+            "--results",
+            "store",
+            "--out-dir",
+            "runs",
+            "--publish",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("bc-t5-s1") && e.contains("different config"),
+        "{e}"
+    );
+    // --dry-run: the runs and a measured estimate; a finished run is not counted again.
+    write_exp(", eval_interval: 25");
+    let out = ok(&sweep(
+        &dir,
+        &[exp_s, "--scale", "tiny", "--out-dir", "runs2", "--dry-run"],
+    ));
+    assert!(out.contains("estimate: 4 runs, 0 done, 4 to run"), "{out}");
+    assert!(out.contains("core-hours"), "{out}");
+    // Options an experiment sets itself are refused; so is --results for a plain config.
+    let o = sweep(&dir, &[exp_s, "--seeds", "3", "--list"]);
+    assert_ne!(o.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--seeds is for sweeps of a config"));
+    let o = sweep(&dir, &[cfg.to_str().unwrap(), "--results", "store"]);
+    assert_ne!(o.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("is for experiment files"));
+}
