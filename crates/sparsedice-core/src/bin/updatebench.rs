@@ -105,6 +105,7 @@ fn main() -> ExitCode {
         }
     }
     let gemm_rate = calibrate_gemm(b, a.hidden);
+    let own = own_shapes_rate(&mut learner, &batch);
     let prof0 = learner.profile();
     let f0 = flops();
     let c0 = cpu_secs();
@@ -124,15 +125,31 @@ fn main() -> ExitCode {
         Dims::Hopper => "hopper",
         Dims::Ant => "ant",
     };
+    let own_rate = match own {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let achieved = fl / (secs * a.threads as f64);
     println!(
-        "algo={name} dims={dims} threads={} batch={b} hidden={} updates={} updates_per_s={:.1} ms_per_update={:.3} gflop_per_update={:.3} gflop_per_s={:.1}",
+        "algo={name} dims={dims} threads={} batch={b} hidden={} updates={} updates_per_s={:.1} ms_per_update={:.3} gflop_per_update={:.3} gflop_per_s={:.1} gemm_gflop_per_s_own_shapes={:.1} of_gemm_rate={:.0}%",
         a.threads,
         a.hidden,
         a.updates,
         n / secs,
         1e3 * secs / n,
         fl / n / 1e9,
-        fl / secs / 1e9
+        fl / secs / 1e9,
+        own_rate / 1e9,
+        100.0 * achieved / own_rate
+    );
+    println!(
+        "faer GEMM at the update's own shapes, each replayed alone on one thread now: {:.1} GFLOP/s; the update achieves {:.1} GFLOP/s per thread = {:.0}% of it",
+        own_rate / 1e9,
+        achieved / 1e9,
+        100.0 * achieved / own_rate
     );
     println!(
         "raw faer GEMM on this machine now: {:.1} GFLOP/s per thread (1792x{h}x{h}); update matmuls at {:.0}% of it; matmul-bound limit {:.1} updates/s per thread",
@@ -169,6 +186,28 @@ fn main() -> ExitCode {
         1e3 * secs / n
     );
     ExitCode::SUCCESS
+}
+
+/// faer's f32 GEMM rate (FLOP/s, one thread) at this update's own products: records the shapes
+/// of one update, times each alone, and weights them by how often the update runs them.
+fn own_shapes_rate(learner: &mut Learner, batch: &sparsedice_core::Batch) -> Result<f64, String> {
+    use sparsedice_core::linalg;
+    linalg::record_shapes(true);
+    let r = learner.update(batch);
+    linalg::record_shapes(false);
+    r.map_err(|e| e.to_string())?;
+    let (mut flop, mut secs) = (0.0, 0.0);
+    for (shape, count) in linalg::recorded_shapes() {
+        let f = 2.0 * (shape.m * shape.n * shape.k) as f64;
+        // About 20 ms of products per shape.
+        let reps = (2e7 / f.max(1.0)).clamp(3.0, 2000.0) as usize;
+        flop += f * count as f64;
+        secs += linalg::time_shape(shape, reps) * count as f64;
+    }
+    if secs <= 0.0 {
+        return Err("the update ran no f32 products".into());
+    }
+    Ok(flop / secs)
 }
 
 /// CPU seconds used by this process (all threads).
