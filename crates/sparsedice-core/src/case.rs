@@ -10,7 +10,7 @@ use crate::engine::Engine;
 use crate::error::CoreError;
 use crate::nn::{Mlp, PARAM_NAMES};
 use crate::npz::{self, Array};
-use crate::plan::{Coefs, Plan, SAMPLE_NAMES, SAMPLES, SD_TERM_NAMES};
+use crate::plan::{Coefs, Plan, SAMPLE_NAMES, SAMPLES, SD_TERM_NAMES, Term};
 use crate::real::Real;
 use crate::shard::{Inputs, Nets};
 
@@ -309,22 +309,23 @@ pub fn term_coefs(plan: &Plan, gp_weight: f64, orth_weight: f64) -> Vec<(String,
             },
         ),
     ];
-    for k in 0..5 {
-        if plan.on(k) {
+    // Terms 1–5 enter ν's loss.
+    for t in &Term::ALL[..5] {
+        if plan.on(*t) {
             let mut c = one();
-            c.nu_sd[k] = 1.0;
-            v.push((format!("grad_nu/{}", SD_TERM_NAMES[k]), c));
+            c.nu_sd[*t as usize] = 1.0;
+            v.push((format!("grad_nu/{}", t.name()), c));
         }
     }
-    for (k, f) in [(2usize, 0usize), (5, 1), (6, 2)] {
-        if plan.on(k) {
+    for t in [Term::RbExpert, Term::Bc, Term::SelfImitation] {
+        if plan.on(t) {
             let mut c = one();
-            match f {
-                0 => c.pi_rb_expert = 1.0,
-                1 => c.pi_bc = 1.0,
+            match t {
+                Term::RbExpert => c.pi_rb_expert = 1.0,
+                Term::Bc => c.pi_bc = 1.0,
                 _ => c.pi_self = 1.0,
             }
-            v.push((format!("grad_pi/{}", SD_TERM_NAMES[k]), c));
+            v.push((format!("grad_pi/{}", t.name()), c));
         }
     }
     if plan.state_slope != 0.0 {

@@ -6,8 +6,8 @@
 //! shard counts only by float summation order.
 
 use crate::nn::Mlp;
-use crate::plan::{Coefs, Plan, Sample, Terms};
-use crate::prof::{Clock, Prof};
+use crate::plan::{Coefs, Plan, Sample, Term, Terms};
+use crate::prof::{Clock, Phase, Prof};
 use crate::real::Real;
 use crate::shard::{Globals, Inputs, Nets, Shard};
 use crate::{sparsedice, valuedice};
@@ -114,7 +114,7 @@ impl<T: Real> Engine<T> {
         let mut clock = Clock::start();
         self.gather();
         let t = self.values(inp);
-        self.prof.lap(5, &mut clock);
+        self.prof.lap(Phase::Reductions, &mut clock);
         t
     }
 
@@ -191,7 +191,7 @@ impl<T: Real> Engine<T> {
         if let Some(k) = nb.re {
             t.sd[2] = Some(sparsedice::hinge_value(g(k), |_| mu_d).to_f64());
         }
-        if p.on(3) {
+        if p.on(Term::ExpertMean) {
             t.sd[3] = Some(sparsedice::square_value(g(nb.e), |_| mu_d).to_f64());
         }
         if let Some(tn) = tg(p.tgt.next) {
@@ -203,10 +203,10 @@ impl<T: Real> Engine<T> {
                 .to_f64(),
             );
         }
-        if p.on(5) {
+        if p.on(Term::Bc) {
             t.sd[5] = Some(sparsedice::imitation_value(&self.gbc, inp.expert_a, p.act).to_f64());
         }
-        if p.on(6) {
+        if p.on(Term::SelfImitation) {
             t.sd[6] = Some(sparsedice::imitation_value(&self.gsi, inp.rb_a, p.act).to_f64());
         }
         self.globals = Globals {
@@ -249,7 +249,7 @@ impl<T: Real> Engine<T> {
                 *o += x;
             }
         }
-        self.prof.lap(11, &mut clock);
+        self.prof.lap(Phase::ReduceAdamPolyak, &mut clock);
         let sd = |k: usize| terms.sd[k].unwrap_or(0.0);
         terms.nu_loss = co.nu_nonlinear * terms.dice_nonlinear
             + co.nu_linear * terms.dice_linear

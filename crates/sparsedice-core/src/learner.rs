@@ -16,8 +16,8 @@ use crate::engine::Engine;
 use crate::error::CoreError;
 use crate::nn::Mlp;
 use crate::optim::{Adam, polyak};
-use crate::plan::{Coefs, Plan, SAMPLES, SD_TERM_NAMES, Terms};
-use crate::prof::{Clock, Prof};
+use crate::plan::{Coefs, Plan, SAMPLES, SD_TERM_NAMES, Term, Terms};
+use crate::prof::{Clock, Phase, Prof};
 use crate::ratio::{RatioDisc, RatioStats, RatioWork};
 use crate::shard::{Inputs, Nets};
 
@@ -553,7 +553,7 @@ impl Learner {
             polyak(&mut self.tgt_pi.net.data, &self.pi.net.data, self.hp.tau);
             polyak(&mut self.tgt_nu_bn, &self.nu_bn, self.hp.tau);
         }
-        work.prof.lap(11, &mut clock);
+        work.prof.lap(Phase::ReduceAdamPolyak, &mut clock);
         check_finite(&self.nu.data, step, |i| {
             format!("parameter nu.{}", self.nu.tensor_name(i))
         })?;
@@ -682,12 +682,12 @@ impl Learner {
                     *x = self.rng.sample(StandardNormal);
                 }
             }
-            if plan.on(1) {
+            if plan.on(Term::RbContrastive) {
                 for x in &mut w.uniform_a {
                     *x = self.rng.random_range(-1.0f32..1.0);
                 }
             }
-            let contrast: &[f32] = if plan.on(0) && contrast_uniform {
+            let contrast: &[f32] = if plan.on(Term::ExpertContrastive) && contrast_uniform {
                 for x in &mut w.contrast_a {
                     *x = self.rng.random_range(-1.0f32..1.0);
                 }
@@ -789,7 +789,7 @@ impl Learner {
                     &mut w.tgt_nu_f,
                 );
             }
-            w.prof.lap(0, &mut clock);
+            w.prof.lap(Phase::NoiseInputs, &mut clock);
             let nets = Nets {
                 nu: if use_bn { &w.nu_f } else { &self.nu },
                 pi: &self.pi,

@@ -42,5 +42,5 @@ pub use dac::DacStats;
 pub use error::CoreError;
 pub use learner::{Batch, Learner, SyntheticBatch, UpdateStats};
 pub use nn::Mlp;
-pub use plan::{SD_TERM_NAMES, Terms};
+pub use plan::{SD_TERM_NAMES, Term, Terms};
 pub use ratio::RatioStats;

@@ -40,13 +40,24 @@ pub fn recorded_shapes() -> BTreeMap<Shape, u64> {
 /// Seconds per product of `shape` on contiguous random-ish f32 data, alone on this thread
 /// (best of three timings of `reps` products).
 pub fn time_shape(shape: Shape, reps: usize) -> f64 {
-    let Shape { m, n, k, ta, tb, add } = shape;
+    let Shape {
+        m,
+        n,
+        k,
+        ta,
+        tb,
+        add,
+    } = shape;
     let a: Vec<f32> = (0..m * k).map(|i| ((i % 17) as f32 - 8.0) * 0.01).collect();
     let b: Vec<f32> = (0..k * n).map(|i| ((i % 13) as f32 - 6.0) * 0.01).collect();
     let mut d = vec![0f32; m * n];
     // The operand `[rows, cols]`, stored as itself or as its transpose.
     fn op(data: &[f32], rows: usize, cols: usize, tr: bool) -> Op<'_, f32> {
-        if tr { t(data, cols, rows) } else { crate::linalg::n(data, rows, cols) }
+        if tr {
+            t(data, cols, rows)
+        } else {
+            crate::linalg::n(data, rows, cols)
+        }
     }
     let mut best = f64::INFINITY;
     for _ in 0..3 {

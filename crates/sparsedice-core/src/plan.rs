@@ -131,7 +131,7 @@ impl Plan {
         w: [f64; 7],
         share: bool,
     ) -> Self {
-        let on = |k: usize| w[k] != 0.0;
+        let on = |t: Term| w[t as usize] != 0.0;
         let mut pi_blocks = Vec::new();
         let mut block_of = [None; 7];
         let add = |s: Sample, pi_blocks: &mut Vec<Sample>, block_of: &mut [Option<usize>; 7]| {
@@ -141,14 +141,14 @@ impl Plan {
         add(Sample::NextExpert, &mut pi_blocks, &mut block_of);
         add(Sample::NextRb, &mut pi_blocks, &mut block_of);
         add(Sample::Init, &mut pi_blocks, &mut block_of);
-        if on(2) {
+        if on(Term::RbExpert) {
             add(Sample::RbExpert, &mut pi_blocks, &mut block_of);
         }
         // Term k's sample, and the sample it may share (same states, same policy).
         for (k, s, partner) in [
-            (4, Sample::Bellman, Sample::NextRb),
-            (5, Sample::Bc, Sample::Init),
-            (6, Sample::SelfImit, Sample::RbExpert),
+            (Term::Bellman, Sample::Bellman, Sample::NextRb),
+            (Term::Bc, Sample::Bc, Sample::Init),
+            (Term::SelfImitation, Sample::SelfImit, Sample::RbExpert),
         ] {
             if !on(k) {
                 continue;
@@ -165,9 +165,9 @@ impl Plan {
                 *count - 1
             })
         };
-        let ce = next(on(0), &mut count);
-        let cr = next(on(1), &mut count);
-        let re = next(on(2), &mut count);
+        let ce = next(on(Term::ExpertContrastive), &mut count);
+        let cr = next(on(Term::RbContrastive), &mut count);
+        let re = next(on(Term::RbExpert), &mut count);
         let nu = NuBlocks {
             e: 0,
             next_e: 1,
@@ -183,8 +183,8 @@ impl Plan {
         let any_sd = w.iter().any(|&x| x != 0.0);
         let mut tc = 0;
         let te = next(any_sd, &mut tc);
-        let tr = next(on(1), &mut tc);
-        let tn = next(on(4), &mut tc);
+        let tr = next(on(Term::RbContrastive), &mut tc);
+        let tn = next(on(Term::Bellman), &mut tc);
         Plan {
             obs,
             act,
@@ -199,7 +199,7 @@ impl Plan {
             w,
             pi_blocks,
             block_of,
-            tgt_pi: on(1),
+            tgt_pi: on(Term::RbContrastive),
             nu,
             tgt: TgtBlocks {
                 e: te,
@@ -229,8 +229,9 @@ impl Plan {
         p
     }
 
-    pub fn on(&self, k: usize) -> bool {
-        self.w[k] != 0.0
+    /// Whether SparseDice term `t` has a nonzero weight.
+    pub fn on(&self, t: Term) -> bool {
+        self.w[t as usize] != 0.0
     }
 
     pub fn d(&self) -> usize {
@@ -302,6 +303,49 @@ pub struct Terms {
     pub sd: [Option<f64>; 7],
     pub nu_loss: f64,
     pub pi_loss: f64,
+}
+
+/// SparseDice's seven regularizers, numbered 1–7 as in the paper and docs/sparsedice.md
+/// (`Term::Bellman` is term 5); `t as usize` is the 0-based index into the weight and
+/// coefficient arrays.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Term {
+    /// 1: expert (s*, a*) above (s*, ã) by a margin.
+    ExpertContrastive = 0,
+    /// 2: replay (s, a) above (s, a″).
+    RbContrastive = 1,
+    /// 3: ν(s, a_re) against ν(s, a) on replay states.
+    RbExpert = 2,
+    /// 4: ν's mean on expert pairs.
+    ExpertMean = 3,
+    /// 5: ν's Bellman residual on replay transitions.
+    Bellman = 4,
+    /// 6: the policy's expert imitation (BC).
+    Bc = 5,
+    /// 7: self-imitation on replay states.
+    SelfImitation = 6,
+}
+
+impl Term {
+    pub const ALL: [Term; 7] = [
+        Term::ExpertContrastive,
+        Term::RbContrastive,
+        Term::RbExpert,
+        Term::ExpertMean,
+        Term::Bellman,
+        Term::Bc,
+        Term::SelfImitation,
+    ];
+
+    /// The paper's number (1–7).
+    pub fn number(self) -> usize {
+        self as usize + 1
+    }
+
+    /// The config key (`learner.weights.<name>`) and the losses.csv column.
+    pub fn name(self) -> &'static str {
+        SD_TERM_NAMES[self as usize]
+    }
 }
 
 pub const SD_TERM_NAMES: [&str; 7] = [

@@ -4,6 +4,24 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
+/// The phases of one update that the profiler times, in update order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    NoiseInputs = 0,
+    ActorFwd = 1,
+    NuFwd = 2,
+    NuUnitBwd = 3,
+    TargetFwd = 4,
+    Reductions = 5,
+    Upstreams = 6,
+    ActorBwd = 7,
+    OrthReg = 8,
+    Gp2ndOrder = 9,
+    NuParamGrads = 10,
+    ReduceAdamPolyak = 11,
+}
+
+/// [`Phase`]s' labels, by `phase as usize`.
 pub const PHASES: [&str; 12] = [
     "noise+inputs",
     "actor fwd",
@@ -43,9 +61,10 @@ impl Clock {
 }
 
 impl Prof {
-    /// Adds the time and flops since the clock's last lap to phase `i`.
+    /// Adds the time and flops since the clock's last lap to `phase`.
     #[inline]
-    pub fn lap(&mut self, i: usize, c: &mut Clock) {
+    pub fn lap(&mut self, phase: Phase, c: &mut Clock) {
+        let i = phase as usize;
         let (now, f) = (Instant::now(), flops());
         self.secs[i] += (now - c.t).as_secs_f64();
         self.flops[i] += f - c.f;

@@ -23,8 +23,8 @@
 use crate::actor::{Actor, ActorCache, relu_mask};
 use crate::linalg::{self, gemm};
 use crate::nn::Mlp;
-use crate::plan::{Coefs, Plan, Sample, Src};
-use crate::prof::{Clock, Prof};
+use crate::plan::{Coefs, Plan, Sample, Src, Term};
+use crate::prof::{Clock, Phase, Prof};
 use crate::real::{Real, sigmoid};
 use crate::{sparsedice, valuedice};
 
@@ -199,7 +199,7 @@ impl<T: Real> Shard<T> {
             self.tpi.eps.copy_from_slice(e);
             self.tpi.forward(nets.tgt_pi);
         }
-        self.prof.lap(1, &mut clock);
+        self.prof.lap(Phase::ActorFwd, &mut clock);
         // 2. ν inputs [state | action], block by block
         let nb = &plan.nu;
         let pa = |smp: Sample| plan.block_of[smp as usize].map(|k| k * b * a).unwrap_or(0);
@@ -280,7 +280,7 @@ impl<T: Real> Shard<T> {
             let gp0 = nb.gp * b;
             self.c[gp0..gp0 + 2 * b].fill(T::lit(1.0));
         }
-        self.prof.lap(2, &mut clock);
+        self.prof.lap(Phase::NuFwd, &mut clock);
         // 4. unit backward: δ2, δ1, and q = ∂f/∂x where it is needed
         let w2 = nets.nu.w(2);
         let zero = T::lit(0.0);
@@ -334,7 +334,7 @@ impl<T: Real> Shard<T> {
                     .fold(zero, |acc, &x| acc + c * x * c * x);
             }
         }
-        self.prof.lap(3, &mut clock);
+        self.prof.lap(Phase::NuUnitBwd, &mut clock);
         // 5. target ν (forward only)
         let tb = &plan.tgt;
         if tb.count > 0 {
@@ -356,7 +356,7 @@ impl<T: Real> Shard<T> {
                 }
             }
         }
-        self.prof.lap(4, &mut clock);
+        self.prof.lap(Phase::TargetFwd, &mut clock);
     }
 
     /// Phase 2: upstreams and this shard's partial gradients (`g_nu`, `g_pi`). Returns the
@@ -420,7 +420,7 @@ impl<T: Real> Shard<T> {
             sparsedice::hinge_upstream(
                 vb(k),
                 |i| t[i],
-                co.nu_sd[0],
+                co.nu_sd[Term::ExpertContrastive as usize],
                 bt,
                 &mut self.up_nu[k * b..(k + 1) * b],
             );
@@ -429,7 +429,7 @@ impl<T: Real> Shard<T> {
             sparsedice::hinge_upstream(
                 vb(k),
                 |i| t[i],
-                co.nu_sd[1],
+                co.nu_sd[Term::RbContrastive as usize],
                 bt,
                 &mut self.up_nu[k * b..(k + 1) * b],
             );
@@ -438,7 +438,7 @@ impl<T: Real> Shard<T> {
             sparsedice::hinge_upstream(
                 vb(k),
                 |_| mu_d,
-                co.nu_sd[2],
+                co.nu_sd[Term::RbExpert as usize],
                 bt,
                 &mut self.up_nu[k * b..(k + 1) * b],
             );
@@ -450,12 +450,12 @@ impl<T: Real> Shard<T> {
                 &mut self.up_pi[k * b..(k + 1) * b],
             );
         }
-        if plan.on(3) {
+        if plan.on(Term::ExpertMean) {
             let k = nb.e;
             sparsedice::square_upstream(
                 vb(k),
                 |_| mu_d,
-                co.nu_sd[3],
+                co.nu_sd[Term::ExpertMean as usize],
                 bt,
                 &mut self.up_nu[k * b..(k + 1) * b],
             );
@@ -466,13 +466,13 @@ impl<T: Real> Shard<T> {
             sparsedice::square_upstream(
                 vb(k),
                 |i| sparsedice::bellman_target(mu_d, t[i], g),
-                co.nu_sd[4],
+                co.nu_sd[Term::Bellman as usize],
                 bt,
                 &mut self.up_nu[k * b..(k + 1) * b],
             );
         }
 
-        self.prof.lap(6, &mut clock);
+        self.prof.lap(Phase::Upstreams, &mut clock);
         // 2. π: action upstreams, then the actor's backward
         if co.any_pi() {
             self.pi.da.fill(zero);
@@ -513,7 +513,7 @@ impl<T: Real> Shard<T> {
             }
             self.pi.backward(nets.pi, &mut self.g_pi);
         }
-        self.prof.lap(7, &mut clock);
+        self.prof.lap(Phase::ActorBwd, &mut clock);
         let orth = crate::optim::orth_reg_part(
             &nets.pi.net,
             &mut self.g_pi,
@@ -523,7 +523,7 @@ impl<T: Real> Shard<T> {
             orth_part.1,
         );
 
-        self.prof.lap(8, &mut clock);
+        self.prof.lap(Phase::OrthReg, &mut clock);
         // 3. ν: GP rows' second-order pass, then one GEMM per kernel over all rows
         let gp0 = nb.gp * b;
         for i in 0..gp0 {
@@ -584,7 +584,7 @@ impl<T: Real> Shard<T> {
         } else {
             self.uf[gp0..n].fill(zero);
         }
-        self.prof.lap(9, &mut clock);
+        self.prof.lap(Phase::Gp2ndOrder, &mut clock);
         {
             let o = self.g_nu.offsets();
             let (gw, rest) = self.g_nu.data.split_at_mut(o[4]);
@@ -656,7 +656,7 @@ impl<T: Real> Shard<T> {
             linalg::n(&self.d1, n, h),
             true,
         );
-        self.prof.lap(10, &mut clock);
+        self.prof.lap(Phase::NuParamGrads, &mut clock);
         orth
     }
 }
