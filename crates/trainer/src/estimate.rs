@@ -1,5 +1,7 @@
 //! `trainer sweep --dry-run`: what a sweep will cost, from rates measured now on this machine
 //! (a few hundred milliseconds per distinct learner and env), not from numbers in the docs.
+//! Rates are CPU time of the measuring thread, so a loaded machine still estimates what its
+//! idle cores would take.
 //!
 //! Core-seconds per run = updates × (seconds per update × learner threads)
 //!                      + (env steps + evaluation steps) × seconds per env-and-policy step,
@@ -84,15 +86,42 @@ pub fn cost_key(cfg: &Config) -> String {
     v.to_string()
 }
 
+/// CPU seconds of the calling thread: what an idle core would take, even when other processes
+/// share the cores (a wall clock would count their time too).
+fn thread_cpu_secs() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec we own.
+    if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } != 0 {
+        return f64::NAN;
+    }
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// Mean CPU seconds of one call of `f` on this thread, after one warm-up call, over at least
+/// `min_reps` calls and `min` of CPU time. With more than one learner thread the update's
+/// helper threads are not counted; [`Rates::update_core_s`] multiplies by the thread count.
 fn timed<F: FnMut() -> Result<()>>(min: Duration, min_reps: u32, mut f: F) -> Result<f64> {
     f()?; // warm-up: first-touch allocation, caches
-    let t0 = Instant::now();
+    let (t0, c0) = (Instant::now(), thread_cpu_secs());
     let mut n = 0u32;
-    while n < min_reps || t0.elapsed() < min {
+    loop {
+        let cpu = thread_cpu_secs() - c0;
+        // The wall bound keeps a starved process from measuring for long.
+        if n >= min_reps && (cpu >= min.as_secs_f64() || t0.elapsed() >= 10 * min) {
+            break;
+        }
         f()?;
         n += 1;
     }
-    Ok(t0.elapsed().as_secs_f64() / f64::from(n))
+    let cpu = thread_cpu_secs() - c0;
+    Ok(if cpu.is_finite() && cpu > 0.0 {
+        cpu / f64::from(n)
+    } else {
+        t0.elapsed().as_secs_f64() / f64::from(n)
+    })
 }
 
 /// Measures the update and step costs of `cfg` (random data, a fresh learner).
