@@ -168,6 +168,10 @@ fn snippets_keep_whole_windows() {
     assert_eq!(sel.steps[0], (0..23).collect::<Vec<_>>());
     // runs start at multiples of len and are len long (except at the end)
     let sel = select(&ts[1..], &Sampler::Snippets { len: 50, p: 0.3 }, 4).unwrap();
+    assert!(
+        !sel.steps[0].is_empty(),
+        "no window kept: the loop below would check nothing"
+    );
     for run in sel.steps[0].chunks(50) {
         assert_eq!(run[0] % 50, 0);
         assert_eq!(run, (run[0]..run[0] + 50).collect::<Vec<_>>());

@@ -545,7 +545,8 @@ mod tests {
         let e = Config::from_yaml("seed: 0\nbatch_size: 2.5\n", "t")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("batch_size") || e.contains("line 2"), "{e}");
+        assert!(e.contains("batch_size"), "{e}");
+        assert!(e.contains("line 2"), "{e}");
     }
 
     #[test]

@@ -1,0 +1,76 @@
+//! Every committed resolved config (`results/**/config.yaml`) parses and prints back as the
+//! same text: the results store and resumed runs compare configs read from these files.
+
+use std::path::{Path, PathBuf};
+use trainer::Config;
+
+/// Keys added after some of the committed runs: their files lack these lines, and the default
+/// printed here is what those runs used.
+const ADDED_LATER: [&str; 4] = [
+    "  state_slope_weight: 0.0",
+    "    bc_weight: 0.0",
+    "    sac_expert_fraction: null",
+    "  disc_ratio: null",
+];
+
+fn config_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.is_dir() {
+            config_files(&p, out);
+        } else if p.file_name().is_some_and(|n| n == "config.yaml") {
+            out.push(p);
+        }
+    }
+}
+
+/// Where `printed` differs from `file` other than by the lines of [`ADDED_LATER`].
+fn difference(file: &str, printed: &str) -> Option<String> {
+    let mut file_lines = file.lines().peekable();
+    for line in printed.lines() {
+        if file_lines.peek() == Some(&line) {
+            file_lines.next();
+        } else if !ADDED_LATER.contains(&line) {
+            return Some(format!(
+                "printed `{line}`, file has `{}`",
+                file_lines.peek().unwrap_or(&"<end>")
+            ));
+        }
+    }
+    if let Some(rest) = file_lines.next() {
+        return Some(format!("file has `{rest}` after the printed text"));
+    }
+    (file.ends_with('\n') != printed.ends_with('\n')).then(|| "final newline differs".into())
+}
+
+#[test]
+fn committed_results_configs_print_back_unchanged() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../results");
+    let mut files = Vec::new();
+    config_files(&root, &mut files);
+    assert!(!files.is_empty(), "no config.yaml under {}", root.display());
+    let (mut exact, mut bad) = (0, Vec::new());
+    for p in &files {
+        let text = std::fs::read_to_string(p).unwrap();
+        let cfg =
+            Config::from_yaml(&text, &p.display().to_string()).unwrap_or_else(|e| panic!("{e}"));
+        let printed = cfg.to_yaml().unwrap();
+        if printed == text {
+            exact += 1;
+        } else if let Some(d) = difference(&text, &printed) {
+            bad.push(format!("{}: {d}", p.display()));
+        }
+    }
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+    assert!(exact > 0, "no committed config printed back byte for byte");
+}
+
+#[test]
+fn difference_allows_only_the_later_keys() {
+    let printed = "a: 1\nlearner:\n  disc_ratio: null\n";
+    assert_eq!(difference(printed, printed), None);
+    assert_eq!(difference("a: 1\nlearner:\n", printed), None);
+    assert!(difference("a: 2\nlearner:\n", printed).is_some());
+    assert!(difference("a: 1\nlearner:\n  disc_ratio: null\nb: 0\n", printed).is_some());
+    assert!(difference("a: 1\nlearner:\n  disc_ratio: null", printed).is_some());
+}
