@@ -413,12 +413,7 @@ fn shipped_configs_parse_and_validate() {
             // `<env>-<algo>[-variant].yaml` names its algorithm.
             let stem = path.file_stem().unwrap().to_string_lossy().into_owned();
             if let Some(algo) = stem.split('-').nth(1) {
-                assert_eq!(
-                    trainer::config::algo_name(cfg.algo),
-                    algo,
-                    "{}",
-                    path.display()
-                );
+                assert_eq!(cfg.algo.name(), algo, "{}", path.display());
             }
             n += 1;
         }

@@ -20,6 +20,7 @@ pub enum Algo {
 }
 
 impl Algo {
+    /// The config-file name (`bc`, `valuedice`, `sparsedice`, `dac`).
     pub fn name(self) -> &'static str {
         match self {
             Algo::Bc => "bc",

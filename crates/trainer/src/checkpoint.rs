@@ -244,7 +244,7 @@ impl Checkpoint {
             return Err(format!(
                 "an env snapshot is {} for algo {}",
                 if online { "missing" } else { "present" },
-                crate::config::algo_name(self.learner.algo())
+                self.learner.algo().name()
             ));
         }
         // Every env step stored a row; updates sample from them (an empty buffer cannot be

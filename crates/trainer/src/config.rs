@@ -341,7 +341,7 @@ impl Config {
         let stem = config_path
             .and_then(|p| p.file_stem())
             .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| format!("{}-{}", env_base_name(&self.env), algo_name(self.algo)));
+            .unwrap_or_else(|| format!("{}-{}", env_base_name(&self.env), self.algo.name()));
         self.out_dir.join(format!("{stem}-s{}", self.seed))
     }
 
@@ -465,16 +465,6 @@ fn apply_override(root: &mut serde_norway::Value, ov: &str) -> Result<()> {
             .ok_or_else(|| bad(format!("bad key `{key}`")))?;
     }
     Ok(())
-}
-
-/// The config-file name of an algorithm.
-pub fn algo_name(algo: Algo) -> &'static str {
-    match algo {
-        Algo::Bc => "bc",
-        Algo::ValueDice => "valuedice",
-        Algo::SparseDice => "sparsedice",
-        Algo::Dac => "dac",
-    }
 }
 
 /// serde_norway's message already carries "at line L column C"; make sure it is there.
@@ -654,6 +644,16 @@ mod tests {
             .to_string();
         assert!(e.contains("not a mapping"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn algo_names_are_the_config_names() {
+        for algo in [Algo::Bc, Algo::ValueDice, Algo::SparseDice, Algo::Dac] {
+            let yaml = serde_norway::to_string(&algo).unwrap();
+            assert_eq!(yaml.trim(), algo.name());
+            let c = Config::from_yaml(&format!("algo: {}", algo.name()), "t").unwrap();
+            assert_eq!(c.algo, algo);
+        }
     }
 
     #[test]

@@ -134,7 +134,7 @@ pub fn measure(cfg: &Config, registry: &EnvRegistry) -> Result<Rates> {
     Ok(Rates {
         label: format!(
             "{} {} hidden {} batch {} threads {}",
-            crate::config::algo_name(cfg.algo),
+            cfg.algo.name(),
             cfg.env,
             cfg.learner.hidden,
             cfg.batch_size,

@@ -17,7 +17,7 @@
 //! `bc` runs the same schedule without touching the env or the replay buffer.
 
 use crate::checkpoint::{Checkpoint, CheckpointRef, LoopState};
-use crate::config::{Config, Exploration, algo_name};
+use crate::config::{Config, Exploration};
 use crate::error::{Result, TrainError, is_out_of_space};
 use crate::expert::{self, BatchBuffers, ExpertData, encode_obs};
 use crate::failpoint;
@@ -150,7 +150,7 @@ impl Run {
             env_id: self.env.id().to_string(),
             obs_dim: self.env.obs_dim(),
             act_dim: self.env.act_dim(),
-            algo: algo_name(self.cfg.algo).into(),
+            algo: self.cfg.algo.name().into(),
             env_step: self.state.env_step,
             update: self.learner.updates(),
             eval_return_mean: eval_return,
@@ -389,10 +389,10 @@ fn train_in(
                         "holds a {} learner with dims {:?} and replay capacity {:?}, but the \
                          config asks for {} on {} ({s_dim}/{act_dim}) with {:?}; choose another \
                          run_dir or delete it",
-                        algo_name(ck.learner.algo()),
+                        ck.learner.algo().name(),
                         ck.learner.dims(),
                         ck.replay.capacity(),
-                        algo_name(cfg.algo),
+                        cfg.algo.name(),
                         cfg.env,
                         cfg.replay_capacity
                     ),
@@ -834,7 +834,7 @@ fn write_meta(dir: &RunDir, cfg: &Config, env: &dyn Env, expert: &ExpertData) ->
         "env_id": env.id(),
         "obs_dim": env.obs_dim(),
         "act_dim": env.act_dim(),
-        "algo": algo_name(cfg.algo),
+        "algo": cfg.algo.name(),
         "demos": expert.path.display().to_string(),
         "demos_sha256": expert.sha256,
         "demos_trajectories_in_file": expert.trajectories_in_file,
