@@ -3,6 +3,7 @@
 
 use crate::count;
 use crate::error::{Result, TrainError};
+use envs::EnvOptions;
 use serde::{Deserialize, Serialize};
 use sparsedice_core::{Algo, HyperParams};
 use std::path::{Path, PathBuf};
@@ -124,25 +125,6 @@ impl Exploration {
     }
 }
 
-/// Options passed to the environment constructor.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct EnvConfig {
-    /// Ant only: the 111-dim observation with contact forces (the ValueDICE `Ant-v2` layout).
-    pub ant_contact_forces: bool,
-    /// Episodes end when the robot is unhealthy (Gymnasium's default).
-    pub terminate_when_unhealthy: bool,
-}
-
-impl Default for EnvConfig {
-    fn default() -> Self {
-        EnvConfig {
-            ant_contact_forces: true,
-            terminate_when_unhealthy: true,
-        }
-    }
-}
-
 /// Everything that defines a run. Field docs are the user documentation's source.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -150,7 +132,8 @@ pub struct Config {
     /// Environment name: Hopper, HalfCheetah, Walker2d, Ant (optionally with `-v4`), or a name a
     /// library user registered.
     pub env: String,
-    pub env_options: EnvConfig,
+    /// Options of the environment constructor (`ant_contact_forces`, `terminate_when_unhealthy`).
+    pub env_options: EnvOptions,
     /// `bc`, `valuedice`, `sparsedice` or `dac`.
     pub algo: Algo,
     /// Seeds everything: trajectory choice, subsampling, learner, loop, train env (`seed`) and
@@ -219,7 +202,7 @@ impl Default for Config {
     fn default() -> Self {
         Config {
             env: "Hopper".into(),
-            env_options: EnvConfig::default(),
+            env_options: EnvOptions::default(),
             algo: Algo::SparseDice,
             seed: 0,
             demos: None,

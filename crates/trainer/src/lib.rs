@@ -35,7 +35,7 @@ pub mod train;
 
 pub use action_error::{ActionError, PartError, action_error};
 pub use checkpoint::{Checkpoint, LoopState};
-pub use config::{Config, EnvConfig, NormStats, OffsetConfig, SamplerConfig};
+pub use config::{Config, NormStats, OffsetConfig, SamplerConfig};
 pub use error::{Result, TrainError, exit_code};
 pub use policy::{PolicyFile, Rollouts};
 pub use registry::EnvRegistry;

@@ -2,9 +2,10 @@
 //! `trainer action-error RUN_DIR` / `trainer summary RUN_DIR...` / `trainer sweep CONFIG`.
 
 use clap::{Args, Parser, Subcommand};
+use envs::EnvOptions;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use trainer::{Config, EnvConfig, EnvRegistry, Outcome, TrainError, TrainOptions, exit_code};
+use trainer::{Config, EnvRegistry, Outcome, TrainError, TrainOptions, exit_code};
 
 #[derive(Parser)]
 #[command(
@@ -280,16 +281,16 @@ fn run_train(a: TrainArgs) -> Result<i32, TrainError> {
 }
 
 fn run_eval(a: EvalArgs) -> Result<i32, TrainError> {
-    let env_cfg = EnvConfig {
+    let env_options = EnvOptions {
         ant_contact_forces: !a.no_ant_contact_forces,
-        ..EnvConfig::default()
+        ..EnvOptions::default()
     };
     let r = trainer::eval_policy(
         &a.policy,
         a.env.as_deref(),
         a.episodes,
         a.seed,
-        &env_cfg,
+        &env_options,
         &EnvRegistry::builtin(),
     )?;
     let s = r.summary();

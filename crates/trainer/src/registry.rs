@@ -1,7 +1,7 @@
 //! Where environments come from: the four built-in MuJoCo tasks plus any `Env` a library
 //! user registers under a name.
 
-use crate::config::{EnvConfig, env_base_name};
+use crate::config::env_base_name;
 use crate::error::{Result, TrainError};
 use envs::{Env, EnvError, EnvOptions};
 use std::collections::BTreeMap;
@@ -53,7 +53,7 @@ impl EnvRegistry {
     }
 
     /// Build `name` (exact name first, then without a `-vN` suffix).
-    pub fn make(&self, name: &str, cfg: &EnvConfig) -> Result<Box<dyn Env>> {
+    pub fn make(&self, name: &str, opts: &EnvOptions) -> Result<Box<dyn Env>> {
         let factory = self
             .factories
             .get(name)
@@ -62,11 +62,7 @@ impl EnvRegistry {
                 name: name.to_string(),
                 known: self.names().join(", "),
             })?;
-        let opts = EnvOptions {
-            ant_contact_forces: cfg.ant_contact_forces,
-            terminate_when_unhealthy: cfg.terminate_when_unhealthy,
-        };
-        factory(&opts).map_err(|source| TrainError::Env {
+        factory(opts).map_err(|source| TrainError::Env {
             env: name.to_string(),
             source,
         })

@@ -898,12 +898,12 @@ pub fn eval_policy(
     env_name: Option<&str>,
     episodes: usize,
     seed: u64,
-    env_cfg: &crate::config::EnvConfig,
+    env_options: &envs::EnvOptions,
     registry: &EnvRegistry,
 ) -> Result<Rollouts> {
     let pf = PolicyFile::load(policy_path)?;
     let name = env_name.unwrap_or(&pf.env);
-    let mut env = registry.make(name, env_cfg)?;
+    let mut env = registry.make(name, env_options)?;
     if env.obs_dim() != pf.obs_dim || env.act_dim() != pf.act_dim {
         return Err(TrainError::Policy {
             path: policy_path.to_path_buf(),
