@@ -433,9 +433,9 @@ fn shipped_configs_parse_and_validate() {
     );
     assert_eq!(
         hopper.sampler,
-        trainer::SamplerConfig::Periodic {
+        demos::Sampler::Periodic {
             t: 20,
-            offset: trainer::OffsetConfig::Random
+            offset: demos::Offset::Random
         }
     );
     assert_eq!(hopper.learner.state_slope_weight, 10.0);

@@ -47,6 +47,8 @@ pub enum DemoError {
     #[error("invalid trajectory: {0}")]
     Trajectory(String),
     #[error("invalid sampler parameters: {0}")]
+    SamplerParam(#[from] crate::SamplerError),
+    #[error("invalid sampler parameters: {0}")]
     Sampler(String),
     #[error("{0}")]
     Manifest(String),

@@ -15,6 +15,7 @@
 //! # Ok(()) }
 //! ```
 
+pub mod count;
 mod error;
 mod expert;
 pub mod manifest;
@@ -27,7 +28,8 @@ pub use error::DemoError;
 pub use expert::{ExpertArrays, ExpertSet, Normalizer};
 pub use npz::{read_npz, read_npz_from, write_npz};
 pub use sampler::{
-    CHOOSE_STREAM, KEEP_STREAM, Offset, Sampler, Selection, below, choose_indices,
-    choose_trajectories, diversity, rng, select, subsample, unit,
+    CHOOSE_STREAM, KEEP_STREAM, Offset, Sampler, SamplerError, Selection, below,
+    choose_and_subsample, choose_indices, choose_trajectories, diversity, rng, select, subsample,
+    unit,
 };
 pub use trajectory::{End, EnvSpec, KNOWN_ENVS, Trajectory};

@@ -11,6 +11,7 @@ use rand::Rng;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
+use crate::count::CountVisitor;
 use crate::{DemoError, ExpertSet, Trajectory};
 
 /// PCG stream used when keeping steps (`subsample`, `diversity`).
@@ -18,10 +19,11 @@ pub const KEEP_STREAM: u128 = 0x5eed_0001;
 /// PCG stream used when choosing K of N trajectories.
 pub const CHOOSE_STREAM: u128 = 0x5eed_0002;
 
-/// How to subsample each dense trajectory. In the YAML config:
+/// How to subsample each dense trajectory: the config's `sampler` key.
 /// `{kind: dense}`, `{kind: uniform, p: 0.05}`, `{kind: periodic, t: 20}`,
 /// `{kind: periodic, t: 20, offset: 5}`, `{kind: periodic, t: 20, offset: random}`,
-/// `{kind: snippets, len: 50, p: 0.1}`.
+/// `{kind: snippets, len: 50, p: 0.1}`, `{kind: diversity, budget: 1000}`. Counts also take
+/// `1e3` and `1_000` (see [`crate::count`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Sampler {
@@ -31,6 +33,7 @@ pub enum Sampler {
     Uniform { p: f64 },
     /// Keep steps offset, offset + t, offset + 2t, … (< T).
     Periodic {
+        #[serde(deserialize_with = "crate::count::usize")]
         t: usize,
         #[serde(default)]
         offset: Offset,
@@ -38,13 +41,20 @@ pub enum Sampler {
     /// Cut the trajectory into windows [0, ℓ), [ℓ, 2ℓ), … (the last may be shorter) and keep each
     /// window with probability p (one draw per window, kept iff u < p): on average a fraction p
     /// of the steps survives, in runs of ℓ consecutive steps.
-    Snippets { len: usize, p: f64 },
+    Snippets {
+        #[serde(deserialize_with = "crate::count::usize")]
+        len: usize,
+        p: f64,
+    },
+    /// The diversity protocol ([`diversity`]): the `num_trajectories` chosen trajectories keep
+    /// `budget` examples in expectation. It chooses the trajectories itself, so it goes through
+    /// [`choose_and_subsample`], not [`select`].
+    Diversity { budget: f64 },
 }
 
 /// Where Periodic(t) starts in each trajectory: a fixed step (default 0) or, with `random`,
 /// a step drawn uniformly from 0..t for every trajectory (one integer draw per trajectory).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(try_from = "OffsetRepr", into = "OffsetRepr")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Offset {
     Fixed(usize),
     Random,
@@ -56,59 +66,94 @@ impl Default for Offset {
     }
 }
 
-#[derive(Serialize, Deserialize)]
-#[serde(untagged)]
-enum OffsetRepr {
-    Fixed(usize),
-    Word(String),
-}
-
-impl TryFrom<OffsetRepr> for Offset {
-    type Error = String;
-    fn try_from(r: OffsetRepr) -> Result<Self, String> {
-        match r {
-            OffsetRepr::Fixed(o) => Ok(Offset::Fixed(o)),
-            OffsetRepr::Word(w) if w == "random" => Ok(Offset::Random),
-            OffsetRepr::Word(w) => Err(format!(
-                "offset must be a step number or `random`, not `{w}`"
-            )),
+impl Serialize for Offset {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match *self {
+            Offset::Fixed(o) => s.serialize_u64(o as u64),
+            Offset::Random => s.serialize_str("random"),
         }
     }
 }
 
-impl From<Offset> for OffsetRepr {
-    fn from(o: Offset) -> Self {
-        match o {
-            Offset::Fixed(o) => OffsetRepr::Fixed(o),
-            Offset::Random => OffsetRepr::Word("random".into()),
+impl<'de> Deserialize<'de> for Offset {
+    /// A step number (as a count: `3`, `1e1`, `1_000`) or `random`.
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::{Error, Visitor};
+        struct V;
+        fn fixed<E: Error>(n: Result<u64, E>, shown: &dyn std::fmt::Display) -> Result<Offset, E> {
+            n.ok()
+                .and_then(|n| usize::try_from(n).ok())
+                .map(Offset::Fixed)
+                .ok_or_else(|| {
+                    E::custom(format!(
+                        "offset must be a step number or `random`, not `{shown}`"
+                    ))
+                })
         }
+        impl Visitor<'_> for V {
+            type Value = Offset;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a step number or `random`")
+            }
+            fn visit_u64<E: Error>(self, v: u64) -> Result<Offset, E> {
+                fixed(Ok(v), &v)
+            }
+            fn visit_i64<E: Error>(self, v: i64) -> Result<Offset, E> {
+                fixed(CountVisitor.visit_i64(v), &v)
+            }
+            fn visit_f64<E: Error>(self, v: f64) -> Result<Offset, E> {
+                fixed(CountVisitor.visit_f64(v), &v)
+            }
+            fn visit_str<E: Error>(self, v: &str) -> Result<Offset, E> {
+                if v == "random" {
+                    return Ok(Offset::Random);
+                }
+                fixed(CountVisitor.visit_str(v), &v)
+            }
+        }
+        d.deserialize_any(V)
     }
+}
+
+/// A sampler parameter out of its range.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{kind}: {key} {message}")]
+pub struct SamplerError {
+    /// The sampler's `kind`.
+    pub kind: &'static str,
+    /// The parameter: `t`, `offset`, `p`, `len` or `budget`.
+    pub key: &'static str,
+    pub message: String,
 }
 
 impl Sampler {
     /// Refuses parameters that keep nothing or are not probabilities.
-    pub fn validate(&self) -> Result<(), DemoError> {
-        let err = |m: String| Err(DemoError::Sampler(m));
+    pub fn validate(&self) -> Result<(), SamplerError> {
+        let err = |kind, key, message| Err(SamplerError { kind, key, message });
         match *self {
             Sampler::Dense => Ok(()),
             Sampler::Uniform { p } => check_p("uniform", p),
             Sampler::Periodic { t, offset } => {
                 if t < 1 {
-                    return err(format!("periodic: t must be ≥ 1, got {t}"));
+                    return err("periodic", "t", format!("must be ≥ 1, got {t}"));
                 }
                 match offset {
                     Offset::Fixed(o) if o >= t => {
-                        err(format!("periodic: offset must be < t = {t}, got {o}"))
+                        err("periodic", "offset", format!("must be < t = {t}, got {o}"))
                     }
                     _ => Ok(()),
                 }
             }
             Sampler::Snippets { len, p } => {
                 if len < 1 {
-                    return err(format!("snippets: len must be ≥ 1, got {len}"));
+                    return err("snippets", "len", format!("must be ≥ 1, got {len}"));
                 }
                 check_p("snippets", p)
             }
+            Sampler::Diversity { budget } if !(budget.is_finite() && budget > 0.0) => {
+                err("diversity", "budget", format!("must be > 0, got {budget}"))
+            }
+            Sampler::Diversity { .. } => Ok(()),
         }
     }
 
@@ -131,17 +176,21 @@ impl Sampler {
                     }
                 }
             }
+            // `select` refuses it: it keeps per trajectory with its own p (see `diversity`).
+            Sampler::Diversity { .. } => {}
         }
     }
 }
 
-fn check_p(what: &str, p: f64) -> Result<(), DemoError> {
+fn check_p(kind: &'static str, p: f64) -> Result<(), SamplerError> {
     if p.is_finite() && p > 0.0 && p <= 1.0 {
         Ok(())
     } else {
-        Err(DemoError::Sampler(format!(
-            "{what}: p must be in (0, 1], got {p}"
-        )))
+        Err(SamplerError {
+            kind,
+            key: "p",
+            message: format!("must be in (0, 1], got {p}"),
+        })
     }
 }
 
@@ -187,6 +236,11 @@ impl Selection {
 /// keep nothing.
 pub fn select(trajs: &[Trajectory], sampler: &Sampler, seed: u64) -> Result<Selection, DemoError> {
     sampler.validate()?;
+    if let Sampler::Diversity { .. } = sampler {
+        return Err(DemoError::Sampler(
+            "diversity chooses its own trajectories: use choose_and_subsample".into(),
+        ));
+    }
     let mut rng = rng(seed, KEEP_STREAM);
     let steps = trajs
         .iter()
@@ -268,11 +322,7 @@ pub fn diversity(
     budget: f64,
     seed: u64,
 ) -> Result<(Vec<usize>, ExpertSet), DemoError> {
-    if !(budget.is_finite() && budget > 0.0) {
-        return Err(DemoError::Sampler(format!(
-            "diversity: budget must be > 0, got {budget}"
-        )));
-    }
+    Sampler::Diversity { budget }.validate()?;
     let chosen_idx = choose_indices(trajs.len(), k, seed)?;
     let chosen: Vec<Trajectory> = chosen_idx.iter().map(|&i| trajs[i].clone()).collect();
     let mut rng = rng(seed, KEEP_STREAM);
@@ -295,4 +345,22 @@ pub fn diversity(
         format!("diversity(K = {k}, budget = {budget})")
     })?;
     Ok((chosen_idx, ExpertSet::from_selection(&chosen, &sel)?))
+}
+
+/// Choose `k` of `trajs` and keep examples with `sampler`: [`diversity`] for
+/// `Sampler::Diversity`, else [`choose_indices`] then [`subsample`] of the chosen. Returns the
+/// chosen indices (ascending) and the kept examples, whose `origin` indexes the chosen list.
+pub fn choose_and_subsample(
+    trajs: &[Trajectory],
+    k: usize,
+    sampler: &Sampler,
+    seed: u64,
+) -> Result<(Vec<usize>, ExpertSet), DemoError> {
+    if let Sampler::Diversity { budget } = *sampler {
+        return diversity(trajs, k, budget, seed);
+    }
+    let idx = choose_indices(trajs.len(), k, seed)?;
+    let chosen: Vec<Trajectory> = idx.iter().map(|&i| trajs[i].clone()).collect();
+    let set = subsample(&chosen, sampler, seed)?;
+    Ok((idx, set))
 }

@@ -2,7 +2,8 @@
 mod common;
 use common::*;
 use demos::{
-    End, KEEP_STREAM, Offset, Sampler, Trajectory, choose_indices, diversity, select, subsample,
+    End, KEEP_STREAM, Offset, Sampler, SamplerError, Trajectory, choose_and_subsample,
+    choose_indices, choose_trajectories, diversity, select, subsample,
 };
 use rand::Rng;
 use rand_pcg::Pcg64;
@@ -397,4 +398,90 @@ fn sampler_yaml_config() {
     ] {
         assert_eq!(y(&serde_norway::to_string(&s).unwrap()).unwrap(), s);
     }
+}
+
+#[test]
+fn sampler_counts_and_offsets_in_yaml() {
+    let y = |s: &str| serde_norway::from_str::<Sampler>(s);
+    assert_eq!(
+        y("{kind: periodic, t: 1e2, offset: '1_0'}").unwrap(),
+        Sampler::Periodic {
+            t: 100,
+            offset: Offset::Fixed(10)
+        }
+    );
+    assert_eq!(
+        y("{kind: snippets, len: 5e1, p: 0.1}").unwrap(),
+        Sampler::Snippets { len: 50, p: 0.1 }
+    );
+    assert_eq!(
+        y("{kind: diversity, budget: 1e4}").unwrap(),
+        Sampler::Diversity { budget: 1e4 }
+    );
+    for bad in ["-1", "2.5", "lots"] {
+        let e = y(&format!("{{kind: periodic, t: 20, offset: {bad}}}"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("offset must be a step number or `random`"),
+            "{bad}: {e}"
+        );
+    }
+    assert!(y("{kind: periodic, t: 2.5}").is_err());
+    let s = Sampler::Diversity { budget: 500.0 };
+    assert_eq!(y(&serde_norway::to_string(&s).unwrap()).unwrap(), s);
+}
+
+#[test]
+fn validate_names_the_parameter() {
+    let key = |s: Sampler| s.validate().map_err(|e: SamplerError| e.key);
+    assert_eq!(key(Sampler::Dense), Ok(()));
+    assert_eq!(key(Sampler::Uniform { p: 2.0 }), Err("p"));
+    assert_eq!(
+        key(Sampler::Periodic {
+            t: 0,
+            offset: Offset::Random
+        }),
+        Err("t")
+    );
+    assert_eq!(
+        key(Sampler::Periodic {
+            t: 3,
+            offset: Offset::Fixed(3)
+        }),
+        Err("offset")
+    );
+    assert_eq!(key(Sampler::Snippets { len: 0, p: 0.5 }), Err("len"));
+    assert_eq!(key(Sampler::Snippets { len: 2, p: 0.0 }), Err("p"));
+    assert_eq!(key(Sampler::Diversity { budget: -1.0 }), Err("budget"));
+    assert_eq!(
+        key(Sampler::Diversity {
+            budget: f64::INFINITY
+        }),
+        Err("budget")
+    );
+    assert_eq!(key(Sampler::Diversity { budget: 10.0 }), Ok(()));
+}
+
+#[test]
+fn choose_and_subsample_is_choose_then_keep_or_diversity() {
+    let ts = trajs(&[100, 80, 120, 90, 110]);
+    let sampler = Sampler::Periodic {
+        t: 7,
+        offset: Offset::Random,
+    };
+    let (idx, set) = choose_and_subsample(&ts, 3, &sampler, 4).unwrap();
+    assert_eq!(idx, choose_indices(5, 3, 4).unwrap());
+    let chosen = choose_trajectories(&ts, 3, 4).unwrap();
+    assert_eq!(
+        set.origin(),
+        subsample(&chosen, &sampler, 4).unwrap().origin()
+    );
+    let (idx, set) = choose_and_subsample(&ts, 3, &Sampler::Diversity { budget: 60.0 }, 4).unwrap();
+    let (d_idx, d_set) = diversity(&ts, 3, 60.0, 4).unwrap();
+    assert_eq!((idx, set.origin()), (d_idx, d_set.origin()));
+    let e = select(&ts, &Sampler::Diversity { budget: 60.0 }, 0)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("diversity chooses its own trajectories"), "{e}");
 }

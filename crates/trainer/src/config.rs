@@ -1,95 +1,12 @@
 //! The run configuration: one YAML file, every key optional with a documented default
 //! (docs/trainer.md lists them), unknown keys rejected with their line and column.
 
-use crate::count;
 use crate::error::{Result, TrainError};
+use demos::{Sampler, count};
 use envs::EnvOptions;
 use serde::{Deserialize, Serialize};
 use sparsedice_core::{Algo, HyperParams};
 use std::path::{Path, PathBuf};
-
-/// How the expert trajectories are thinned into a sparse demonstration (spec §3.1, §5.2).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
-pub enum SamplerConfig {
-    /// Keep every step.
-    Dense,
-    /// Keep each step independently with probability `p`.
-    Uniform { p: f64 },
-    /// Keep every `t`-th step, starting at `offset` (a number, or `random` per trajectory).
-    Periodic {
-        #[serde(deserialize_with = "count::u64")]
-        t: u64,
-        #[serde(default)]
-        offset: OffsetConfig,
-    },
-    /// Cut into windows of `len` steps and keep each window with probability `p`.
-    Snippets {
-        #[serde(deserialize_with = "count::u64")]
-        len: u64,
-        p: f64,
-    },
-    /// Diversity protocol: subsample the `num_trajectories` sources so that the expected total
-    /// number of examples is `budget`.
-    Diversity { budget: f64 },
-}
-
-/// Offset of the first kept step of `periodic`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum OffsetConfig {
-    /// The same offset for every trajectory (default 0).
-    Fixed(u64),
-    /// Drawn uniformly in [0, t) per trajectory.
-    Random,
-}
-
-impl Default for OffsetConfig {
-    fn default() -> Self {
-        OffsetConfig::Fixed(0)
-    }
-}
-
-impl Serialize for OffsetConfig {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
-        match self {
-            OffsetConfig::Fixed(n) => s.serialize_u64(*n),
-            OffsetConfig::Random => s.serialize_str("random"),
-        }
-    }
-}
-
-impl<'de> Deserialize<'de> for OffsetConfig {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        struct V;
-        impl serde::de::Visitor<'_> for V {
-            type Value = OffsetConfig;
-            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-                f.write_str("a step offset (0, 1, ...) or `random`")
-            }
-            fn visit_u64<E: serde::de::Error>(self, v: u64) -> std::result::Result<Self::Value, E> {
-                Ok(OffsetConfig::Fixed(v))
-            }
-            fn visit_i64<E: serde::de::Error>(self, v: i64) -> std::result::Result<Self::Value, E> {
-                u64::try_from(v)
-                    .map_err(|_| E::custom(format!("offset must be >= 0, got {v}")))
-                    .and_then(|v| self.visit_u64(v))
-            }
-            fn visit_str<E: serde::de::Error>(
-                self,
-                v: &str,
-            ) -> std::result::Result<Self::Value, E> {
-                if v == "random" {
-                    Ok(OffsetConfig::Random)
-                } else {
-                    Err(E::custom(format!(
-                        "offset must be a number or `random`, got `{v}`"
-                    )))
-                }
-            }
-        }
-        d.deserialize_any(V)
-    }
-}
 
 /// Which states the observation statistics (shift = −mean, scale = 1/(std + 1e-3)) come from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -147,7 +64,8 @@ pub struct Config {
     /// How many expert trajectories to draw (at random, seeded) from the file.
     #[serde(deserialize_with = "count::usize")]
     pub num_trajectories: usize,
-    pub sampler: SamplerConfig,
+    /// How the expert trajectories are thinned into a sparse demonstration (spec §3.1, §5.2).
+    pub sampler: Sampler,
     /// Observation statistics from the kept examples (`kept`) or the dense trajectories (`dense`).
     pub normalize_with: NormStats,
     /// Total environment steps (for `bc`: loop iterations, no env interaction).
@@ -208,7 +126,7 @@ impl Default for Config {
             demos: None,
             demos_dir: PathBuf::from("data/demos"),
             num_trajectories: 10,
-            sampler: SamplerConfig::Dense,
+            sampler: Sampler::Dense,
             normalize_with: NormStats::Kept,
             max_env_steps: 100_000,
             updates_per_step: 5,
@@ -394,21 +312,7 @@ impl Config {
                 "must be at least 1 (updates need replay data)".into(),
             );
         }
-        match &self.sampler {
-            SamplerConfig::Uniform { p } | SamplerConfig::Snippets { p, .. }
-                if !(*p > 0.0 && *p <= 1.0) =>
-            {
-                bad("sampler.p", format!("must be in (0, 1], got {p}"))
-            }
-            SamplerConfig::Periodic { t: 0, .. } => bad("sampler.t", "must be at least 1".into()),
-            SamplerConfig::Snippets { len: 0, .. } => {
-                bad("sampler.len", "must be at least 1".into())
-            }
-            SamplerConfig::Diversity { budget } if !(*budget > 0.0 && budget.is_finite()) => {
-                bad("sampler.budget", format!("must be > 0, got {budget}"))
-            }
-            _ => Ok(()),
-        }
+        self.sampler.validate().map_err(TrainError::Sampler)
     }
 }
 
@@ -464,6 +368,7 @@ fn yaml_message(e: &serde_norway::Error) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use demos::Offset;
 
     #[test]
     fn empty_file_is_all_defaults() {
@@ -486,9 +391,9 @@ mod tests {
         assert_eq!(c.eval_interval, 2000);
         assert_eq!(
             c.sampler,
-            SamplerConfig::Periodic {
+            Sampler::Periodic {
                 t: 20,
-                offset: OffsetConfig::Random
+                offset: Offset::Random
             }
         );
         assert_eq!(c.demos_path(), PathBuf::from("data/demos/Walker2d-v2.npz"));
@@ -528,6 +433,14 @@ mod tests {
             ("eval_episodes: 0", "eval_episodes"),
             ("sampler: {kind: uniform, p: 0}", "sampler.p"),
             ("sampler: {kind: periodic, t: 0}", "sampler.t"),
+            (
+                "sampler: {kind: periodic, t: 5, offset: 5}",
+                "sampler.offset",
+            ),
+            ("sampler: {kind: uniform, p: 1.5}", "sampler.p"),
+            ("sampler: {kind: snippets, len: 0, p: 0.5}", "sampler.len"),
+            ("sampler: {kind: snippets, len: 5, p: .nan}", "sampler.p"),
+            ("sampler: {kind: diversity, budget: 0}", "sampler.budget"),
             ("num_trajectories: 0", "num_trajectories"),
             ("action_noise: -1", "action_noise"),
             ("updates_per_step: 0", "updates_per_step"),
@@ -585,6 +498,39 @@ mod tests {
     }
 
     #[test]
+    fn sampler_forms_parse() {
+        for (yaml, sampler) in [
+            ("{kind: dense}", Sampler::Dense),
+            ("{kind: uniform, p: 0.05}", Sampler::Uniform { p: 0.05 }),
+            (
+                "{kind: periodic, t: 1e2, offset: 3}",
+                Sampler::Periodic {
+                    t: 100,
+                    offset: Offset::Fixed(3),
+                },
+            ),
+            (
+                "{kind: snippets, len: 1_000, p: 0.1}",
+                Sampler::Snippets { len: 1000, p: 0.1 },
+            ),
+            (
+                "{kind: diversity, budget: 1e4}",
+                Sampler::Diversity { budget: 1e4 },
+            ),
+        ] {
+            let c = Config::from_yaml(&format!("sampler: {yaml}"), "t").unwrap();
+            assert_eq!(c.sampler, sampler, "{yaml}");
+        }
+        let e = Config::from_yaml("sampler: {kind: periodic, t: 20, offset: -1}", "t")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("offset must be a step number or `random`"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn resolved_yaml_round_trips() {
         let c =
             Config::from_yaml("sampler: {kind: snippets, len: 50, p: 0.1}\nseed: 7", "t").unwrap();
@@ -607,9 +553,9 @@ mod tests {
         .unwrap();
         assert_eq!(
             c.sampler,
-            SamplerConfig::Periodic {
+            Sampler::Periodic {
                 t: 100,
-                offset: OffsetConfig::Fixed(0)
+                offset: Offset::Fixed(0)
             }
         );
         assert_eq!(c.learner.weights.bc, 0.0);

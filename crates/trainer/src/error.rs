@@ -28,6 +28,8 @@ pub enum TrainError {
     Config { path: String, message: String },
     #[error("config key `{key}`: {message}")]
     Invalid { key: &'static str, message: String },
+    #[error("config key `sampler.{}`: {}", .0.key, .0.message)]
+    Sampler(demos::SamplerError),
     #[error("{path}: {source}")]
     Io {
         path: PathBuf,

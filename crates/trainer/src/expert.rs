@@ -2,9 +2,9 @@
 //! thin them with the configured sampler, normalize with the expert statistics and add the
 //! absorbing indicator (spec: valuedice.md "Training loop", sparsedice.md §3.1).
 
-use crate::config::{Config, NormStats, OffsetConfig, SamplerConfig};
+use crate::config::{Config, NormStats};
 use crate::error::{Result, TrainError};
-use demos::{EnvSpec, Normalizer, Offset, Sampler};
+use demos::{EnvSpec, Normalizer};
 use rand::{Rng, RngExt};
 use std::path::{Path, PathBuf};
 
@@ -134,31 +134,6 @@ pub fn encode_obs(raw: &[f64], norm: &Normalizer, out: &mut [f32]) -> Result<()>
     norm.observe(raw, out).map_err(TrainError::from)
 }
 
-/// What to do with the trajectories: thin the chosen ones, or run the diversity protocol.
-enum Plan {
-    Subsample(Sampler),
-    Diversity(f64),
-}
-
-fn plan(cfg: &SamplerConfig) -> Plan {
-    Plan::Subsample(match *cfg {
-        SamplerConfig::Dense => Sampler::Dense,
-        SamplerConfig::Uniform { p } => Sampler::Uniform { p },
-        SamplerConfig::Periodic { t, offset } => Sampler::Periodic {
-            t: t as usize,
-            offset: match offset {
-                OffsetConfig::Fixed(o) => Offset::Fixed(o as usize),
-                OffsetConfig::Random => Offset::Random,
-            },
-        },
-        SamplerConfig::Snippets { len, p } => Sampler::Snippets {
-            len: len as usize,
-            p,
-        },
-        SamplerConfig::Diversity { budget } => return Plan::Diversity(budget),
-    })
-}
-
 /// The demonstration file, the trajectories a run uses and the examples it keeps.
 pub struct Selected {
     pub path: PathBuf,
@@ -208,20 +183,9 @@ pub fn select(cfg: &Config, env: &dyn envs::Env) -> Result<Selected> {
             ),
         });
     }
-    let k = cfg.num_trajectories;
-    let pick = |idx: &[usize]| idx.iter().map(|&i| all[i].clone()).collect::<Vec<_>>();
-    let (chosen, chosen_idx, set) = match plan(&cfg.sampler) {
-        Plan::Diversity(budget) => {
-            let (idx, set) = demos::diversity(&all, k, budget, cfg.seed)?;
-            (pick(&idx), idx, set)
-        }
-        Plan::Subsample(sampler) => {
-            let idx = demos::choose_indices(all.len(), k, cfg.seed)?;
-            let chosen = pick(&idx);
-            let set = demos::subsample(&chosen, &sampler, cfg.seed)?;
-            (chosen, idx, set)
-        }
-    };
+    let (chosen_idx, set) =
+        demos::choose_and_subsample(&all, cfg.num_trajectories, &cfg.sampler, cfg.seed)?;
+    let chosen = chosen_idx.iter().map(|&i| all[i].clone()).collect();
     Ok(Selected {
         path,
         sha256,

@@ -15,7 +15,6 @@ pub mod action_error;
 pub mod atomic;
 pub mod checkpoint;
 pub mod config;
-mod count;
 pub mod error;
 pub mod estimate;
 pub mod experiment;
@@ -35,7 +34,7 @@ pub mod train;
 
 pub use action_error::{ActionError, PartError, action_error};
 pub use checkpoint::{Checkpoint, LoopState};
-pub use config::{Config, NormStats, OffsetConfig, SamplerConfig};
+pub use config::{Config, NormStats};
 pub use error::{Result, TrainError, exit_code};
 pub use policy::{PolicyFile, Rollouts};
 pub use registry::EnvRegistry;

@@ -709,6 +709,41 @@ mod tests {
     }
 
     #[test]
+    fn sampler_values_are_checked_alike_on_load_set_and_sweep() {
+        let dir = std::env::temp_dir().join(format!("sd-sweep-check-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let config = dir.join("base.yaml");
+        let base = "env: Hopper\nalgo: bc\nsampler: {kind: periodic, t: 20}\n";
+        std::fs::write(&config, base).unwrap();
+        let load = Config::from_yaml(
+            "env: Hopper\nalgo: bc\nsampler: {kind: periodic, t: 20, offset: 20}\n",
+            "t",
+        )
+        .unwrap_err()
+        .to_string();
+        let set = Config::load_with_overrides(&config, &["sampler.offset=20".into()])
+            .unwrap_err()
+            .to_string();
+        let spec = SweepSpec {
+            config: config.clone(),
+            sets: vec![],
+            grid: vec![("sampler.offset".into(), vec!["3".into(), "20".into()])],
+            seeds: vec![],
+            demos_dir: None,
+            out_dir: None,
+            scale: None,
+        };
+        let sweep = jobs(&spec).unwrap_err().to_string();
+        assert_eq!(
+            load,
+            "config key `sampler.offset`: must be < t = 20, got 20"
+        );
+        assert_eq!(set, load);
+        assert_eq!(sweep, load);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn jobs_are_the_product_in_order_and_never_share_a_directory() {
         let dir = std::env::temp_dir().join(format!("sd-sweep-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

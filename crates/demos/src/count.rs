@@ -7,7 +7,7 @@ use std::fmt;
 /// Largest whole number an f64 represents exactly.
 const MAX_EXACT: f64 = 9_007_199_254_740_992.0;
 
-struct CountVisitor;
+pub(crate) struct CountVisitor;
 
 fn from_f64<E: de::Error>(v: f64) -> Result<u64, E> {
     if v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v <= MAX_EXACT {
