@@ -23,7 +23,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 /// The ValueDICE bucket.
 pub const DEFAULT_BASE_URL: &str = "https://storage.googleapis.com/gresearch/value_dice/datasets/";
 /// The four files' envs, in the order they are fetched.
-pub const ENVS: [&str; 4] = ["Ant", "HalfCheetah", "Hopper", "Walker2d"];
+pub const ENVS: [&str; 4] = demos::ENV_NAMES;
 /// The mirror every machine of this project has.
 pub const MIRROR_HINT: &str = "../shared/experts/datasets";
 
@@ -62,7 +62,7 @@ impl Source {
 
 #[derive(Clone, Debug)]
 pub struct FetchOptions {
-    /// Envs to fetch (names as in [`ENVS`]).
+    /// Envs to fetch (any spelling [`demos::canonical_name`] takes).
     pub envs: Vec<String>,
     pub source: Source,
     pub dest: PathBuf,
@@ -91,8 +91,8 @@ impl FetchOptions {
 
 #[derive(Debug, thiserror::Error)]
 pub enum FetchError {
-    #[error("unknown env `{0}` (known: Ant, HalfCheetah, Hopper, Walker2d)")]
-    UnknownEnv(String),
+    #[error(transparent)]
+    UnknownEnv(#[from] demos::UnknownEnv),
     #[error(
         "cannot reach {url}: {reason}\n  offline? fetch from a mirror instead: cargo xtask fetch-demos --mirror {MIRROR_HINT}"
     )]
@@ -157,7 +157,7 @@ pub fn fetch(opts: &FetchOptions) -> Result<Vec<(String, Outcome)>, FetchError> 
     let specs: Vec<EnvSpec> = opts
         .envs
         .iter()
-        .map(|e| EnvSpec::known(e).ok_or_else(|| FetchError::UnknownEnv(e.clone())))
+        .map(|e| EnvSpec::known(e).map_err(FetchError::from))
         .collect::<Result<_, _>>()?;
     std::fs::create_dir_all(&opts.dest).map_err(io(&opts.dest))?;
     let agent = agent(opts.connect_timeout);

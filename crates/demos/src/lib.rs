@@ -16,6 +16,7 @@
 //! ```
 
 pub mod count;
+mod env_name;
 mod error;
 mod expert;
 pub mod manifest;
@@ -24,6 +25,7 @@ mod npz;
 mod sampler;
 mod trajectory;
 
+pub use env_name::{ENV_NAMES, KNOWN_ENVS, UnknownEnv, base_name, canonical_name, strip_version};
 pub use error::DemoError;
 pub use expert::{ExpertArrays, ExpertSet, Normalizer};
 pub use npz::{read_npz, read_npz_from, write_npz};
@@ -32,4 +34,4 @@ pub use sampler::{
     choose_and_subsample, choose_indices, choose_trajectories, diversity, rng, select, subsample,
     unit,
 };
-pub use trajectory::{End, EnvSpec, KNOWN_ENVS, Trajectory};
+pub use trajectory::{End, EnvSpec, Trajectory};

@@ -1,6 +1,7 @@
 //! A dense expert trajectory that can only exist in a valid state.
 
 use crate::DemoError;
+use crate::env_name::{UnknownEnv, known};
 
 /// How a trajectory ended.
 ///
@@ -23,14 +24,6 @@ pub struct EnvSpec {
     pub max_episode_steps: usize,
 }
 
-/// The four ValueDICE envs: (name, obs dim, act dim). Ant uses the 111-dim v2 layout.
-pub const KNOWN_ENVS: [(&str, usize, usize); 4] = [
-    ("Ant", 111, 8),
-    ("HalfCheetah", 17, 6),
-    ("Hopper", 11, 3),
-    ("Walker2d", 17, 6),
-];
-
 impl EnvSpec {
     pub fn new(name: &str, obs_dim: usize, act_dim: usize, max_episode_steps: usize) -> Self {
         Self {
@@ -41,14 +34,11 @@ impl EnvSpec {
         }
     }
 
-    /// The spec of one of the four ValueDICE envs ("Hopper", "Hopper-v2", "Hopper-v4", ...),
-    /// with the 1000-step limit; `None` for any other name.
-    pub fn known(name: &str) -> Option<Self> {
-        let base = name.split('-').next().unwrap_or(name);
-        KNOWN_ENVS
-            .iter()
-            .find(|(n, _, _)| n.eq_ignore_ascii_case(base))
-            .map(|&(n, s, a)| Self::new(n, s, a, 1000))
+    /// The spec of one of the four ValueDICE envs (any name [`crate::canonical_name`] takes:
+    /// "Hopper", "hopper", "Hopper-v2", ...), with the 1000-step limit.
+    pub fn known(name: &str) -> Result<Self, UnknownEnv> {
+        let (n, s, a) = known(name)?;
+        Ok(Self::new(n, s, a, 1000))
     }
 }
 

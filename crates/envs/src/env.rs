@@ -93,10 +93,8 @@ pub enum EnvError {
         index: usize,
         value: f64,
     },
-    #[error(
-        "unknown env '{name}' (known: Hopper, HalfCheetah, Walker2d, Ant, optionally with -v4)"
-    )]
-    UnknownEnv { name: String },
+    #[error(transparent)]
+    UnknownEnv(#[from] demos::UnknownEnv),
     #[error("cannot load the model of {env}: {source}")]
     Model {
         env: String,

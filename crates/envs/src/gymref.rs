@@ -6,7 +6,8 @@ use serde_json::{Map, Value};
 use thiserror::Error;
 
 use crate::env::{EnvError, RewardComponents, Step};
-use crate::registry::{EnvOptions, canonical_name, make};
+use crate::registry::{EnvOptions, make};
+use demos::canonical_name;
 
 pub const SCHEMA: &str = "gymref-trajectory/1";
 

@@ -18,6 +18,7 @@ mod registry;
 pub mod sim;
 pub mod tasks;
 
+pub use demos::{ENV_NAMES, KNOWN_ENVS, UnknownEnv, canonical_name};
 pub use env::{Env, EnvError, EnvSnapshot, RewardComponents, Step, check_action, check_state};
-pub use registry::{ENV_NAMES, EnvOptions, build, canonical_name, make, make_from_file};
+pub use registry::{EnvOptions, build, make, make_from_file};
 pub use sim::{MAX_EPISODE_STEPS, MujocoEnv};

@@ -12,9 +12,7 @@ use crate::tasks::ant::{self, Ant};
 use crate::tasks::half_cheetah::{self, HalfCheetah};
 use crate::tasks::hopper::{self, Hopper};
 use crate::tasks::walker2d::{self, Walker2d};
-
-/// The registered names (each also accepted with a `-v4` suffix).
-pub const ENV_NAMES: [&str; 4] = ["Hopper", "HalfCheetah", "Walker2d", "Ant"];
+use demos::canonical_name;
 
 /// Options shared by the registry's envs.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -36,19 +34,8 @@ impl Default for EnvOptions {
     }
 }
 
-/// The base name (`"Hopper"`) of `name`, which may carry a `-v4` suffix.
-pub fn canonical_name(name: &str) -> Result<&'static str, EnvError> {
-    let base = name.strip_suffix("-v4").unwrap_or(name);
-    ENV_NAMES
-        .iter()
-        .copied()
-        .find(|n| *n == base)
-        .ok_or_else(|| EnvError::UnknownEnv {
-            name: name.to_string(),
-        })
-}
-
-/// Builds `name` ("Hopper", "Hopper-v4", "HalfCheetah", "Walker2d", "Ant") from the embedded model.
+/// Builds `name` (any name [`demos::canonical_name`] takes: "Hopper", "hopper", "Hopper-v4",
+/// "HalfCheetah", "Walker2d", "Ant") from the embedded model.
 pub fn make(name: &str, opts: &EnvOptions) -> Result<Box<dyn Env>, EnvError> {
     let base = canonical_name(name)?;
     let xml = models::xml(base);

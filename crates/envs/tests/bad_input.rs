@@ -85,12 +85,24 @@ fn unknown_env_name_is_an_error() {
     let err = make("Humanoid", &EnvOptions::default()).err().unwrap();
     assert_eq!(
         err,
-        EnvError::UnknownEnv {
+        EnvError::UnknownEnv(envs::UnknownEnv {
             name: "Humanoid".into()
-        }
+        })
     );
-    assert!(make("Hopper-v5", &EnvOptions::default()).is_err());
-    assert!(make("Hopper-v4", &EnvOptions::default()).is_ok());
+    assert!(
+        err.to_string()
+            .contains("Ant, HalfCheetah, Hopper, Walker2d"),
+        "{err}"
+    );
+    for name in ["Hopper-v4", "Hopper-v2", "hopper", "HOPPER-v4"] {
+        assert_eq!(
+            make(name, &EnvOptions::default()).unwrap().id(),
+            "Hopper-v4"
+        );
+    }
+    for name in ["Hopper-vx", "Hopperv4", "Hopper-foo"] {
+        assert!(make(name, &EnvOptions::default()).is_err(), "{name}");
+    }
 }
 
 #[test]

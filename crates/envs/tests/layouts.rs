@@ -1,15 +1,17 @@
 //! Observation and action layouts of the registry's envs (Gymnasium v4 sizes).
 
-use envs::{ENV_NAMES, EnvOptions, MAX_EPISODE_STEPS, make};
+use envs::{ENV_NAMES, EnvOptions, KNOWN_ENVS, MAX_EPISODE_STEPS, make};
 
 #[test]
 fn dims_bounds_and_ids() {
     let expected = [
-        ("Hopper", 11, 3),
-        ("HalfCheetah", 17, 6),
-        ("Walker2d", 17, 6),
         ("Ant", 111, 8),
+        ("HalfCheetah", 17, 6),
+        ("Hopper", 11, 3),
+        ("Walker2d", 17, 6),
     ];
+    // The demos' table (what the expert files must match) is these envs' default layout.
+    assert_eq!(KNOWN_ENVS, expected);
     assert_eq!(ENV_NAMES, expected.map(|e| e.0));
     for (name, obs, act) in expected {
         for alias in [name.to_string(), format!("{name}-v4")] {

@@ -46,7 +46,7 @@ impl Exploration {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
-    /// Environment name: Hopper, HalfCheetah, Walker2d, Ant (optionally with `-v4`), or a name a
+    /// Environment name: Hopper, HalfCheetah, Walker2d, Ant (any case, optionally with `-vN`), or a name a
     /// library user registered.
     pub env: String,
     /// Options of the environment constructor (`ant_contact_forces`, `terminate_when_unhealthy`).
@@ -153,14 +153,6 @@ pub const MAX_BATCH: usize = 1 << 16;
 /// Largest `eval_episodes` accepted.
 pub const MAX_EVAL_EPISODES: usize = 100_000;
 
-/// Strip a `-vN` suffix: `Hopper-v4` -> `Hopper`.
-pub fn env_base_name(env: &str) -> &str {
-    match env.rsplit_once("-v") {
-        Some((base, v)) if !v.is_empty() && v.chars().all(|c| c.is_ascii_digit()) => base,
-        _ => env,
-    }
-}
-
 impl Config {
     /// Parse YAML text; `origin` names the source in errors.
     pub fn from_yaml(text: &str, origin: &str) -> Result<Config> {
@@ -230,7 +222,7 @@ impl Config {
             Some(p) => p.clone(),
             None => self
                 .demos_dir
-                .join(format!("{}-v2.npz", env_base_name(&self.env))),
+                .join(format!("{}-v2.npz", demos::base_name(&self.env))),
         }
     }
 
@@ -242,7 +234,7 @@ impl Config {
         let stem = config_path
             .and_then(|p| p.file_stem())
             .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| format!("{}-{}", env_base_name(&self.env), self.algo.name()));
+            .unwrap_or_else(|| format!("{}-{}", demos::base_name(&self.env), self.algo.name()));
         self.out_dir.join(format!("{stem}-s{}", self.seed))
     }
 
@@ -586,9 +578,20 @@ mod tests {
     }
 
     #[test]
-    fn base_names() {
-        assert_eq!(env_base_name("Hopper-v4"), "Hopper");
-        assert_eq!(env_base_name("Ant"), "Ant");
-        assert_eq!(env_base_name("my-vision-env"), "my-vision-env");
+    fn demos_file_of_any_spelling() {
+        for env in ["Hopper", "hopper", "Hopper-v4", "HOPPER-v2"] {
+            let c = Config::from_yaml(&format!("env: {env}"), "t").unwrap();
+            assert_eq!(
+                c.demos_path(),
+                PathBuf::from("data/demos/Hopper-v2.npz"),
+                "{env}"
+            );
+            assert_eq!(c.env, env, "the config keeps the name as written");
+        }
+        let c = Config::from_yaml("env: my-vision-env-v1", "t").unwrap();
+        assert_eq!(
+            c.demos_path(),
+            PathBuf::from("data/demos/my-vision-env-v2.npz")
+        );
     }
 }

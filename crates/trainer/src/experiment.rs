@@ -488,10 +488,7 @@ impl Experiment {
                             .map(|(a, v, _)| (a.to_string(), v.to_string()))
                             .collect(),
                         seed,
-                        expert_return: self
-                            .expert_return
-                            .get(crate::config::env_base_name(&cfg.env))
-                            .copied(),
+                        expert_return: self.expert_return.get(demos::base_name(&cfg.env)).copied(),
                     },
                     cfg,
                 });

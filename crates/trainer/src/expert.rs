@@ -161,7 +161,7 @@ pub fn select(cfg: &Config, env: &dyn envs::Env) -> Result<Selected> {
                 .into(),
         });
     }
-    let name = crate::config::env_base_name(&cfg.env);
+    let name = demos::base_name(&cfg.env);
     let spec = EnvSpec::new(name, env.obs_dim(), env.act_dim(), env.max_episode_steps());
     let dir = path.parent().unwrap_or(Path::new("."));
     let (all, sha256) = if dir.join(demos::manifest::FILE_NAME).is_file() {

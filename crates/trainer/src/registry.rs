@@ -1,7 +1,6 @@
 //! Where environments come from: the four built-in MuJoCo tasks plus any `Env` a library
 //! user registers under a name.
 
-use crate::config::env_base_name;
 use crate::error::{Result, TrainError};
 use envs::{Env, EnvError, EnvOptions};
 use std::collections::BTreeMap;
@@ -40,7 +39,8 @@ impl EnvRegistry {
         r
     }
 
-    /// Register (or replace) `name`. `Name-vN` lookups fall back to `Name`.
+    /// Register (or replace) `name`. Lookups fall back to [`demos::base_name`]: `Name-vN` finds
+    /// `Name`, and a built-in env answers to any case.
     pub fn register<F>(&mut self, name: &str, factory: F)
     where
         F: Fn(&EnvOptions) -> std::result::Result<Box<dyn Env>, EnvError> + Send + Sync + 'static,
@@ -52,12 +52,12 @@ impl EnvRegistry {
         self.factories.keys().cloned().collect()
     }
 
-    /// Build `name` (exact name first, then without a `-vN` suffix).
+    /// Build `name` (exact name first, then [`demos::base_name`]).
     pub fn make(&self, name: &str, opts: &EnvOptions) -> Result<Box<dyn Env>> {
         let factory = self
             .factories
             .get(name)
-            .or_else(|| self.factories.get(env_base_name(name)))
+            .or_else(|| self.factories.get(demos::base_name(name)))
             .ok_or_else(|| TrainError::UnknownEnv {
                 name: name.to_string(),
                 known: self.names().join(", "),
@@ -66,5 +66,26 @@ impl EnvRegistry {
             env: name.to_string(),
             source,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn built_in_names_in_any_spelling_and_user_names_with_a_version() {
+        let mut r = EnvRegistry::builtin();
+        let opts = EnvOptions::default();
+        for name in ["Hopper", "hopper", "Hopper-v2", "HOPPER-v4"] {
+            assert_eq!(r.make(name, &opts).unwrap().id(), "Hopper-v4", "{name}");
+        }
+        r.register("MyEnv", |opts| envs::make("Ant", opts));
+        assert_eq!(r.make("MyEnv-v1", &opts).unwrap().id(), "Ant-v4");
+        let e = r.make("myenv", &opts).err().unwrap().to_string();
+        assert!(
+            e.contains("`myenv`; registered: Ant, HalfCheetah, Hopper, MyEnv, Walker2d"),
+            "{e}"
+        );
     }
 }
