@@ -32,7 +32,7 @@ pub struct UnknownEnv {
 
 /// `name` without a `-vN` version suffix (N digits): `Hopper-v4` → `Hopper`; `my-vision-env`
 /// stays as it is.
-pub fn strip_version(name: &str) -> &str {
+fn strip_version(name: &str) -> &str {
     match name.rsplit_once("-v") {
         Some((base, v)) if !v.is_empty() && v.bytes().all(|c| c.is_ascii_digit()) => base,
         _ => name,

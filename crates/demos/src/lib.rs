@@ -25,7 +25,7 @@ mod npz;
 mod sampler;
 mod trajectory;
 
-pub use env_name::{ENV_NAMES, KNOWN_ENVS, UnknownEnv, base_name, canonical_name, strip_version};
+pub use env_name::{ENV_NAMES, KNOWN_ENVS, UnknownEnv, base_name, canonical_name};
 pub use error::DemoError;
 pub use expert::{ExpertArrays, ExpertSet, Normalizer};
 pub use npz::{read_npz, read_npz_from, write_npz};
