@@ -413,12 +413,7 @@ fn shipped_configs_parse_and_validate() {
             // `<env>-<algo>[-variant].yaml` names its algorithm.
             let stem = path.file_stem().unwrap().to_string_lossy().into_owned();
             if let Some(algo) = stem.split('-').nth(1) {
-                assert_eq!(
-                    trainer::config::algo_name(cfg.algo),
-                    algo,
-                    "{}",
-                    path.display()
-                );
+                assert_eq!(cfg.algo.name(), algo, "{}", path.display());
             }
             n += 1;
         }
@@ -438,9 +433,9 @@ fn shipped_configs_parse_and_validate() {
     );
     assert_eq!(
         hopper.sampler,
-        trainer::SamplerConfig::Periodic {
+        demos::Sampler::Periodic {
             t: 20,
-            offset: trainer::OffsetConfig::Random
+            offset: demos::Offset::Random
         }
     );
     assert_eq!(hopper.learner.state_slope_weight, 10.0);

@@ -15,6 +15,8 @@
 //! # Ok(()) }
 //! ```
 
+pub mod count;
+mod env_name;
 mod error;
 mod expert;
 pub mod manifest;
@@ -23,11 +25,13 @@ mod npz;
 mod sampler;
 mod trajectory;
 
+pub use env_name::{ENV_NAMES, KNOWN_ENVS, UnknownEnv, base_name, canonical_name};
 pub use error::DemoError;
 pub use expert::{ExpertArrays, ExpertSet, Normalizer};
 pub use npz::{read_npz, read_npz_from, write_npz};
 pub use sampler::{
-    CHOOSE_STREAM, KEEP_STREAM, Offset, Sampler, Selection, below, choose_indices,
-    choose_trajectories, diversity, rng, select, subsample, unit,
+    CHOOSE_STREAM, KEEP_STREAM, Offset, Sampler, SamplerError, Selection, below,
+    choose_and_subsample, choose_indices, choose_trajectories, diversity, rng, select, subsample,
+    unit,
 };
-pub use trajectory::{End, EnvSpec, KNOWN_ENVS, Trajectory};
+pub use trajectory::{End, EnvSpec, Trajectory};
