@@ -3,31 +3,33 @@
 //! Slurm sends before a time limit or a preemption (`--signal=B:TERM@secs`, and at the limit
 //! itself); SIGUSR1 is the other warning signal Slurm users pick.
 
+use std::sync::Once;
 use std::sync::atomic::{AtomicI32, Ordering};
 
 /// The last signal received (0 = none).
 static RECEIVED: AtomicI32 = AtomicI32::new(0);
 
-extern "C" fn on_signal(sig: libc::c_int) {
-    // Only async-signal-safe work here: an atomic swap, and `_exit` on a second signal (the
-    // user insists; checkpoints are written atomically, so the previous one stays valid).
-    if RECEIVED.swap(sig, Ordering::SeqCst) != 0 {
-        // SAFETY: `_exit` is async-signal-safe.
-        unsafe { libc::_exit(crate::exit_code::INTERRUPTED) };
-    }
-}
-
-/// Install the handlers (idempotent). The first SIGINT/SIGTERM/SIGUSR1 asks the loop to
-/// checkpoint and stop; a second one exits at once.
+/// Install the handlers (once per process; later calls do nothing). The first
+/// SIGINT/SIGTERM/SIGUSR1 asks the loop to checkpoint and stop; a second one exits at once.
 pub fn install() {
-    let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-    // SAFETY: `on_signal` is async-signal-safe (a single atomic store) and has the C ABI
-    // signature `signal` expects.
-    unsafe {
-        libc::signal(libc::SIGINT, handler);
-        libc::signal(libc::SIGTERM, handler);
-        libc::signal(libc::SIGUSR1, handler);
-    }
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGUSR1] {
+            // SAFETY: the action is async-signal-safe: one atomic swap, and `_exit` on a second
+            // signal (the user insists; checkpoints are written atomically, so the previous one
+            // stays valid).
+            let r = unsafe {
+                signal_hook::low_level::register(sig, move || {
+                    if RECEIVED.swap(sig, Ordering::SeqCst) != 0 {
+                        signal_hook::low_level::exit(crate::exit_code::INTERRUPTED);
+                    }
+                })
+            };
+            if let Err(e) = r {
+                eprintln!("warning: cannot handle {}: {e}", name(sig));
+            }
+        }
+    });
 }
 
 /// The signal that asked us to stop, if any.
