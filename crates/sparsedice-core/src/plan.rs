@@ -305,24 +305,24 @@ pub struct Terms {
     pub pi_loss: f64,
 }
 
-/// SparseDice's seven regularizers, numbered 1–7 as in the paper and docs/sparsedice.md
+/// SparseDice's seven regularizers, numbered 1–7 as in the paper (see [`crate::sparsedice`])
 /// (`Term::Bellman` is term 5); `t as usize` is the 0-based index into the weight and
 /// coefficient arrays.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Term {
-    /// 1: expert (s*, a*) above (s*, ã) by a margin.
+    /// 1: `max(0, ν(s*, ã) − ν_t(s*, a*))`, random expert actions ã kept below the expert's.
     ExpertContrastive = 0,
-    /// 2: replay (s, a) above (s, a″).
+    /// 2: `max(0, ν(s, a″) − ν_t(s, a_t))`, uniform actions a″ kept below the policy's.
     RbContrastive = 1,
-    /// 3: ν(s, a_re) against ν(s, a) on replay states.
+    /// 3: `max(0, ν(s, a_re) − μ_D)`, the policy's replay values kept below the expert mean.
     RbExpert = 2,
-    /// 4: ν's mean on expert pairs.
+    /// 4: `(ν(s*, a*) − μ_D)²`, anchoring ν on the expert pairs.
     ExpertMean = 3,
-    /// 5: ν's Bellman residual on replay transitions.
+    /// 5: `(ν(s, a) − [(1−γ)μ_D + γ ν_t(s′, a_b)])²`, a Bellman residual on replay pairs.
     Bellman = 4,
-    /// 6: the policy's expert imitation (BC).
+    /// 6: `‖a_bc − a*‖²`, the policy's expert imitation (BC).
     Bc = 5,
-    /// 7: self-imitation on replay states.
+    /// 7: `‖a_si − a‖²`, the policy's self-imitation on replay pairs.
     SelfImitation = 6,
 }
 
