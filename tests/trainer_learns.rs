@@ -48,7 +48,9 @@ fn valuedice_learns_point() {
 #[test]
 fn sparsedice_learns_point() {
     let r = returns("sparsedice");
-    assert!(best(&r) > 10.0 && best(&r) > r[0] + 10.0, "{r:?}");
+    // Reaches the expert's ≈ 37 and holds it to the end (untrained: < 5).
+    assert!(r[0] < 5.0, "untrained {r:?}");
+    assert!(best(&r) > 30.0 && *r.last().unwrap() > 30.0, "{r:?}");
 }
 
 #[test]
