@@ -191,6 +191,32 @@ pub fn experiment(spec: &SweepSpec) -> Result<Option<Experiment>> {
     Experiment::load(&spec.config, spec.scale.as_deref()).map(Some)
 }
 
+/// `trainer` arguments that train one run: CONFIG, the overrides, seed, run dir, quiet, and the
+/// sweep's demos directory.
+fn train_args(
+    config: &Path,
+    sets: &[String],
+    seed: u64,
+    run_dir: &Path,
+    spec: &SweepSpec,
+) -> Vec<String> {
+    let mut args = vec![config.display().to_string()];
+    for s in sets {
+        args.extend(["--set".into(), s.clone()]);
+    }
+    args.extend([
+        "--seed".into(),
+        seed.to_string(),
+        "--run-dir".into(),
+        run_dir.display().to_string(),
+        "-q".into(),
+    ]);
+    if let Some(d) = &spec.demos_dir {
+        args.extend(["--demos-dir".into(), d.display().to_string()]);
+    }
+    args
+}
+
 /// The jobs of an experiment: `<out_dir>/<experiment>/<scale>/<values>-s<seed>`.
 fn experiment_jobs(spec: &SweepSpec, exp: &Experiment) -> Result<Vec<Job>> {
     if exp.len() > MAX_RUNS {
@@ -217,20 +243,7 @@ fn experiment_jobs(spec: &SweepSpec, exp: &Experiment) -> Result<Vec<Job>> {
         if let Some(d) = &spec.demos_dir {
             cfg.demos_dir = d.clone();
         }
-        let mut args = vec![run.config.display().to_string()];
-        for s in &run.sets {
-            args.extend(["--set".into(), s.clone()]);
-        }
-        args.extend([
-            "--seed".into(),
-            cfg.seed.to_string(),
-            "--run-dir".into(),
-            run_dir.display().to_string(),
-            "-q".into(),
-        ]);
-        if let Some(d) = &spec.demos_dir {
-            args.extend(["--demos-dir".into(), d.display().to_string()]);
-        }
+        let args = train_args(&run.config, &run.sets, cfg.seed, &run_dir, spec);
         jobs.push(Job {
             index: jobs.len(),
             run_dir,
@@ -311,21 +324,7 @@ pub fn jobs(spec: &SweepSpec) -> Result<Vec<Job>> {
                     message: format!("two runs would share {}", run_dir.display()),
                 });
             }
-            let mut args = vec![spec.config.display().to_string()];
-            for s in &sets {
-                args.push("--set".into());
-                args.push(s.clone());
-            }
-            args.extend([
-                "--seed".into(),
-                seed.to_string(),
-                "--run-dir".into(),
-                run_dir.display().to_string(),
-                "-q".into(),
-            ]);
-            if let Some(d) = &spec.demos_dir {
-                args.extend(["--demos-dir".into(), d.display().to_string()]);
-            }
+            let args = train_args(&spec.config, &sets, seed, &run_dir, spec);
             out.push(Job {
                 index: out.len(),
                 run_dir,
