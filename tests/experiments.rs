@@ -106,7 +106,7 @@ fn a_tiny_experiment_runs_into_the_results_store() {
     };
     write_exp("");
     let exp_s = exp.to_str().unwrap();
-    let args = [
+    let store_args = [
         exp_s,
         "--scale",
         "tiny",
@@ -114,9 +114,8 @@ fn a_tiny_experiment_runs_into_the_results_store() {
         "store",
         "--out-dir",
         "runs",
-        "--jobs",
-        "2",
     ];
+    let args = [&store_args[..], &["--jobs", "2"]].concat();
     let o = sweep(&dir, &args);
     ok(&o);
     let store = dir.join("store/tiny/tiny");
@@ -161,19 +160,7 @@ fn a_tiny_experiment_runs_into_the_results_store() {
     let stored = store.join("bc-t5-s1/config.yaml");
     let text = std::fs::read_to_string(&stored).unwrap();
     std::fs::write(&stored, text.replace("batch_size: 32", "batch_size: 16")).unwrap();
-    let o = sweep(
-        &dir,
-        &[
-            exp_s,
-            "--scale",
-            "tiny",
-            "--results",
-            "store",
-            "--out-dir",
-            "runs",
-            "--publish",
-        ],
-    );
+    let o = sweep(&dir, &[&store_args[..], &["--publish"]].concat());
     assert_eq!(o.status.code(), Some(1));
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(
