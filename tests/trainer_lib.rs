@@ -148,7 +148,8 @@ fn resume_matches(algo: &str) {
         "bc" => vec!["pi_loss", "orth_reg", "bc_loss"],
         "valuedice" => dice.to_vec(),
         "dac" => [
-            &["nu_loss", "pi_loss", "orth_reg"][..],
+            // state_slope: the discriminator's slope in the state, logged always for DAC.
+            &["nu_loss", "pi_loss", "orth_reg", "state_slope"][..],
             &sparsedice_core::DacStats::NAMES[..],
         ]
         .concat(),

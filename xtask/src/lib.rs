@@ -1,6 +1,7 @@
 //! Project tasks run through `cargo xtask`. The logic lives here (not in `main.rs`) so that it
 //! is tested without spawning cargo.
 
+#[cfg(feature = "gen-bindings")]
 pub mod bindings;
 pub mod fetch;
 pub mod figures;

@@ -106,6 +106,40 @@ enum Task {
     },
 }
 
+/// Without the `gen-bindings` feature (every other task builds without bindgen), re-run this
+/// task through cargo with it.
+#[cfg(not(feature = "gen-bindings"))]
+fn gen_bindings(header_dir: &Path, out: &Path, check: bool) -> ExitCode {
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let mut cmd = std::process::Command::new(cargo);
+    cmd.args([
+        "run",
+        "--quiet",
+        "--package",
+        "xtask",
+        "--features",
+        "gen-bindings",
+        "--",
+    ])
+    .arg("gen-bindings")
+    .arg("--header-dir")
+    .arg(header_dir)
+    .arg("--out")
+    .arg(out);
+    if check {
+        cmd.arg("--check");
+    }
+    match cmd.status() {
+        Ok(s) if s.success() => ExitCode::SUCCESS,
+        Ok(_) => ExitCode::FAILURE,
+        Err(e) => {
+            eprintln!("error: cannot run cargo to build gen-bindings: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(feature = "gen-bindings")]
 fn gen_bindings(header_dir: &Path, out: &Path, check: bool) -> ExitCode {
     let target = if check {
         std::env::temp_dir().join(format!("mujoco-bindings-{}.rs", std::process::id()))

@@ -142,6 +142,36 @@ pub enum BatchNorm {
     Output,
 }
 
+/// What DAC's critics are paid, as a function of the discriminator's logit
+/// `l = log D − log(1 − D)` (D = the probability that (s, a) is the expert's). The three forms
+/// Kostrikov et al. (2019, §4.1) compare: they differ in a per-step bias, which matters
+/// wherever an episode can end.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DacReward {
+    /// `l`: the log occupancy ratio (the reference DAC; AIRL's form). No sign bias: with
+    /// absorbing states an episode's end is worth what D says of the absorbing state.
+    Logit,
+    /// `−log(1 − D) = softplus(l) > 0` (GAIL's generator reward): every step alive earns
+    /// something, so ending an episode costs the rest of it (a survival bias).
+    Gail,
+    /// `log D = −softplus(−l) < 0`: every step costs, so ending an episode early pays.
+    LogD,
+}
+
+impl DacReward {
+    /// The reward of one discriminator logit.
+    pub fn of_logit(self, l: f32) -> f32 {
+        // softplus(x) = max(x, 0) + ln(1 + e^{−|x|}), exact for large |x| in f32.
+        let softplus = |x: f32| x.max(0.0) + (-x.abs()).exp().ln_1p();
+        match self {
+            DacReward::Logit => l,
+            DacReward::Gail => softplus(l),
+            DacReward::LogD => -softplus(-l),
+        }
+    }
+}
+
 /// Widest hidden layer accepted (`hidden`, `dac.disc_hidden`): a `[4096, 4096]` f32 kernel is
 /// 64 MiB, and a learner holds about ten of them (networks, targets, Adam moments,
 /// gradients). The bound keeps a typo (or a corrupt checkpoint) from asking for terabytes.
@@ -175,6 +205,12 @@ pub struct DacParams {
     /// Share of the SAC batch drawn from the expert examples (the rest from the policy's
     /// transitions); `None` = rows uniform over both together, as the reference's SAC replay.
     pub sac_expert_fraction: Option<f64>,
+    /// The critics' reward as a function of the discriminator's logit (`logit` = the reference).
+    pub reward: DacReward,
+    /// Weight of `mean ‖∂D/∂s‖²` at the discriminator's interpolates: D's slope in the state
+    /// alone, so that with few examples D cannot reward *which states are examples* (0 = off,
+    /// the reference DAC).
+    pub disc_state_slope_weight: f64,
 }
 
 impl Default for DacParams {
@@ -192,6 +228,8 @@ impl Default for DacParams {
             actor_update_freq: 1,
             bc_weight: 0.0,
             sac_expert_fraction: None,
+            reward: DacReward::Logit,
+            disc_state_slope_weight: 0.0,
         }
     }
 }
@@ -204,6 +242,7 @@ impl DacParams {
             ("dac.disc_lr", self.disc_lr),
             ("dac.alpha_lr", self.alpha_lr),
             ("dac.bc_weight", self.bc_weight),
+            ("dac.disc_state_slope_weight", self.disc_state_slope_weight),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(f, format!("must be finite and ≥ 0, got {v}"));

@@ -7,7 +7,8 @@
 //!    expert label 1, policy label 0, a gradient penalty at uniform interpolates:
 //!    `L_D = mean softplus(−D(x*)) + mean softplus(D(x)) + λ mean (‖∇ₓD(x̂)‖ − 1)²`,
 //!    `x̂ = u·x + (1 − u)·x*`, `u ~ U(0, 1)` per row.
-//! 2. **Reward** `r = D(s, a)`, the log occupancy ratio, on the SAC batch (updated D).
+//! 2. **Reward** `r = D(s, a)`, the log occupancy ratio, on the SAC batch (updated D);
+//!    `dac.reward` can take GAIL's `softplus(D)` or `−softplus(−D)` instead ([`DacReward`]).
 //! 3. **Critics** (ReLU MLPs): `y = r + γ (min_k Q̄_k(s′, a′) − α log π(a′|s′))`,
 //!    `a′ ~ π(·|s′)`, always bootstrapping (absorbing states carry the episode's end);
 //!    `L_Q = mean (Q₁ − y)² + mean (Q₂ − y)²`.
@@ -26,7 +27,7 @@ use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
 use crate::actor::{Actor, ActorCache, col_sum_add, mlp_backward, relu_mask};
-use crate::config::{DacParams, HyperParams};
+use crate::config::{DacParams, DacReward, HyperParams};
 use crate::error::CoreError;
 use crate::learner::check_finite;
 use crate::linalg::{self, gemm};
@@ -153,16 +154,42 @@ pub struct DiscLoss<T> {
     /// Mean logit on expert and policy rows (how far apart D holds them).
     pub expert_logit: T,
     pub policy_logit: T,
+    /// `mean ‖∂D/∂s(x̂)‖²`, D's slope in the state columns alone at the interpolates
+    /// (unweighted; computed whatever [`DiscPenalty::state_slope_weight`] is).
+    pub state_slope: T,
+}
+
+/// The discriminator's penalties at the interpolates `x̂`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DiscPenalty {
+    /// λ of `λ mean (‖∇ₓD(x̂)‖ − 1)²`.
+    pub gp_weight: f64,
+    /// μ of `μ mean ‖∂D/∂s(x̂)‖²`: a D flat in the state cannot mark which states are the
+    /// examples, so it has to tell expert from policy by the action.
+    pub state_slope_weight: f64,
+    /// The leading columns of `x = s‖a` that are the state.
+    pub state_dims: usize,
+}
+
+impl DiscPenalty {
+    /// The gradient penalty alone (the reference discriminator).
+    pub fn gp(gp_weight: f64) -> Self {
+        DiscPenalty {
+            gp_weight,
+            ..Default::default()
+        }
+    }
 }
 
 /// Step 1: `L_D` and `∂L_D/∂θ_D` (into `grad`, overwritten). Rows `n`; `x*`, `x` are
-/// `[n, S+A]`; `u` has one interpolation weight per row.
+/// `[n, S+A]`; `u` has one interpolation weight per row. The loss is
+/// `gan + pen.gp_weight·gp + pen.state_slope_weight·state_slope`.
 pub fn disc_loss_grad<T: Real>(
     d: &Mlp<T>,
     expert_x: &[T],
     policy_x: &[T],
     u: &[T],
-    gp_weight: f64,
+    pen: DiscPenalty,
     w: &mut DiscWork<T>,
     grad: &mut Mlp<T>,
 ) -> DiscLoss<T> {
@@ -225,22 +252,32 @@ pub fn disc_loss_grad<T: Real>(
         linalg::t(d.w(0), d0, d1),
         false,
     );
-    // ∂(λ·gp)/∂g_i = λ (2/n)(‖g_i‖ − 1) g_i / ‖g_i‖.
+    // ∂(λ·gp)/∂g_i = λ (2/n)(‖g_i‖ − 1) g_i / ‖g_i‖; ∂(μ·state_slope)/∂g_i,s = μ (2/n) g_i,s.
     zeros(&mut w.gg, n * d0);
-    let lam = T::lit(gp_weight);
+    let lam = T::lit(pen.gp_weight);
+    let mu = T::lit(pen.state_slope_weight);
+    let ns = pen.state_dims.min(d0);
     for i in 0..n {
         let gi = &w.g[i * d0..(i + 1) * d0];
         let norm = dot(gi, gi).sqrt();
         let dev = norm - one;
         loss.gp += dev * dev;
+        loss.state_slope += dot(&gi[..ns], &gi[..ns]);
         if norm > T::lit(0.0) {
             let c = lam * T::lit(2.0) * inv_n * dev / norm;
             for k in 0..d0 {
                 w.gg[i * d0 + k] = c * gi[k];
             }
         }
+        if pen.state_slope_weight != 0.0 {
+            let c = mu * T::lit(2.0) * inv_n;
+            for k in 0..ns {
+                w.gg[i * d0 + k] += c * gi[k];
+            }
+        }
     }
     loss.gp *= inv_n;
+    loss.state_slope *= inv_n;
 
     grad.data.fill(T::lit(0.0));
     // g = δ1 W0ᵀ: ∂W0 += Gᵀ δ1, ∂δ1 = G W0.
@@ -671,6 +708,8 @@ pub struct DacStats {
     pub disc_gp: f32,
     pub disc_expert_logit: f32,
     pub disc_policy_logit: f32,
+    /// `mean ‖∂D/∂s‖²` at the interpolates (unweighted; logged as `state_slope`).
+    pub disc_state_slope: f32,
     pub critic_loss: f32,
     pub q_mean: f32,
     pub reward_mean: f32,
@@ -881,15 +920,16 @@ impl DacState {
         dst.last_pi_loss = self.last_pi_loss;
     }
 
-    /// The discriminator's logit `D(s, a)` (the reward the critics see), one per row.
-    pub fn reward(&self, s: &[f32], a: &[f32], act_dim: usize) -> Vec<f32> {
+    /// The discriminator's logit `log D − log(1 − D)` at (s, a), one per row (the critics'
+    /// reward is [`DacReward::of_logit`] of it).
+    pub fn logit(&self, s: &[f32], a: &[f32], act_dim: usize) -> Vec<f32> {
         let mut w = DiscWork::default();
         let mut out = Vec::new();
-        self.reward_into(s, a, act_dim, &mut w, &mut out);
+        self.logit_into(s, a, act_dim, &mut w, &mut out);
         out
     }
 
-    fn reward_into(
+    fn logit_into(
         &self,
         s: &[f32],
         a: &[f32],
@@ -1056,32 +1096,44 @@ impl DacState {
         let g_disc = work
             .g_disc
             .get_or_insert_with(|| Mlp::zeros(self.disc.dims, true));
+        let pen = DiscPenalty {
+            gp_weight: p.disc_gp_weight,
+            state_slope_weight: p.disc_state_slope_weight,
+            state_dims: sd,
+        };
         let dl = disc_loss_grad(
             &self.disc,
             &work.x_expert,
             &work.x_policy,
             &work.u,
-            p.disc_gp_weight,
+            pen,
             &mut work.disc,
             g_disc,
         );
         stats.disc_loss = dl.gan;
         stats.disc_gp = dl.gp;
+        stats.disc_state_slope = dl.state_slope;
         stats.disc_expert_logit = dl.expert_logit;
         stats.disc_policy_logit = dl.policy_logit;
         check_value(dl.gan, step, "loss term disc_loss")?;
         check_value(dl.gp, step, "loss term disc_gp")?;
+        check_value(dl.state_slope, step, "loss term state_slope")?;
         check_net(g_disc, step, "gradient of disc_loss wrt disc")?;
         self.disc_opt.step(&mut self.disc.data, &g_disc.data);
 
         // 2. Rewards from the updated discriminator.
-        self.reward_into(
+        self.logit_into(
             batch.sac_s,
             batch.sac_a,
             ad,
             &mut work.disc,
             &mut work.reward,
         );
+        if p.reward != DacReward::Logit {
+            for r in &mut work.reward {
+                *r = p.reward.of_logit(*r);
+            }
+        }
 
         // 3. Critics.
         let alpha = self.alpha();

@@ -18,7 +18,7 @@ use rand_pcg::Pcg64;
 use crate::actor::{Actor, ActorCache};
 use crate::config::{DacParams, HyperParams};
 use crate::dac::{
-    DacBatch, DacCtx, DacNoise, DacState, DacWork, DiscWork, SacWork, actor_bc_grad,
+    DacBatch, DacCtx, DacNoise, DacState, DacWork, DiscPenalty, DiscWork, SacWork, actor_bc_grad,
     actor_loss_grad, critic_loss_grad, disc_forward, disc_loss_grad,
 };
 use crate::error::CoreError;
@@ -231,6 +231,8 @@ impl DacCase {
             actor_update_freq: self.scalar("actor_update_freq") as usize,
             bc_weight: self.scalar("bc_weight"),
             sac_expert_fraction: None,
+            reward: crate::config::DacReward::Logit,
+            disc_state_slope_weight: 0.0,
         };
         (hp, dp)
     }
@@ -362,12 +364,36 @@ pub fn run_dac_steps<T: Real>(case: &DacCase) -> Result<BTreeMap<String, Array>,
     let (xe, xp) = (concat(&es, &ea, n, sd, ad), concat(&ps, &pa, n, sd, ad));
     let mut dw = DiscWork::default();
     let mut g_gan = Mlp::<T>::zeros(disc.dims, true);
-    disc_loss_grad(&disc, &xe, &xp, &u, 0.0, &mut dw, &mut g_gan);
+    disc_loss_grad(
+        &disc,
+        &xe,
+        &xp,
+        &u,
+        DiscPenalty::gp(0.0),
+        &mut dw,
+        &mut g_gan,
+    );
     let gp_w = dp.disc_gp_weight;
     let mut g_unit = Mlp::<T>::zeros(disc.dims, true);
-    disc_loss_grad(&disc, &xe, &xp, &u, 1.0, &mut dw, &mut g_unit);
+    disc_loss_grad(
+        &disc,
+        &xe,
+        &xp,
+        &u,
+        DiscPenalty::gp(1.0),
+        &mut dw,
+        &mut g_unit,
+    );
     let mut g_disc = Mlp::<T>::zeros(disc.dims, true);
-    let dl = disc_loss_grad(&disc, &xe, &xp, &u, gp_w, &mut dw, &mut g_disc);
+    let dl = disc_loss_grad(
+        &disc,
+        &xe,
+        &xp,
+        &u,
+        DiscPenalty::gp(gp_w),
+        &mut dw,
+        &mut g_disc,
+    );
     let mut g_gp = g_unit.clone();
     for (x, &y) in g_gp.data.iter_mut().zip(&g_gan.data) {
         *x -= y;

@@ -114,7 +114,8 @@ pub struct UpdateStats {
     pub dice_linear: f32,
     pub dice_loss: f32,
     pub grad_penalty: f32,
-    /// `mean ‖∂ν/∂s‖²` when `state_slope_weight` ≠ 0.
+    /// `mean ‖∂ν/∂s‖²` when `state_slope_weight` ≠ 0; for DAC (always) the discriminator's
+    /// `mean ‖∂D/∂s‖²` at its interpolates.
     pub state_slope: Option<f32>,
     pub orth_reg: f32,
     /// SparseDice terms 1..7 (see [`crate::SD_TERM_NAMES`]).
@@ -599,11 +600,14 @@ impl Learner {
         let d = dac.update(ctx, &db, work)?;
         self.updates = step;
         Ok(UpdateStats {
-            nu_loss: d.disc_loss + params.disc_gp_weight as f32 * d.disc_gp,
+            nu_loss: d.disc_loss
+                + params.disc_gp_weight as f32 * d.disc_gp
+                + params.disc_state_slope_weight as f32 * d.disc_state_slope,
             pi_loss: d.pi_loss.unwrap_or(dac.last_pi_loss),
             orth_reg: d.orth_reg,
             // DAC's optional expert-imitation term is logged as SparseDice's term 6 (`bc`).
             sd: [None, None, None, None, None, d.bc, None],
+            state_slope: Some(d.disc_state_slope),
             dac: Some(d),
             ..UpdateStats::default()
         })

@@ -35,8 +35,8 @@ pub mod valuedice;
 
 pub use actor::Actor;
 pub use config::{
-    Algo, BatchNorm, BcLoss, ContrastActions, DacParams, DiscRatioParams, GpOn, HyperParams,
-    MAX_HIDDEN, SparseDiceWeights,
+    Algo, BatchNorm, BcLoss, ContrastActions, DacParams, DacReward, DiscRatioParams, GpOn,
+    HyperParams, MAX_HIDDEN, SparseDiceWeights,
 };
 pub use dac::DacStats;
 pub use error::CoreError;

@@ -10,8 +10,8 @@ use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
 use sparsedice_core::actor::Actor;
 use sparsedice_core::dac::{
-    DiscWork, SacWork, actor_bc_grad, actor_loss_grad, critic_loss_grad, disc_loss_grad,
-    log1m_tanh2, softplus,
+    DiscPenalty, DiscWork, SacWork, actor_bc_grad, actor_loss_grad, critic_loss_grad,
+    disc_loss_grad, log1m_tanh2, softplus,
 };
 use sparsedice_core::nn::Mlp;
 
@@ -111,21 +111,36 @@ fn discriminator_gan_loss_and_gradient_penalty() {
     let xe = normal(&mut rng, B * d0, 1.0);
     let xp = normal(&mut rng, B * d0, 1.0);
     let u: Vec<f64> = (0..B).map(|_| rng.random::<f64>()).collect();
-    for gp_w in [0.0, 10.0] {
+    // The state slope alone, the penalty alone, both (S of the S + A columns are the state).
+    for (gp_w, slope_w) in [(0.0, 0.0), (10.0, 0.0), (0.0, 3.0), (10.0, 3.0)] {
+        let pen = DiscPenalty {
+            gp_weight: gp_w,
+            state_slope_weight: slope_w,
+            state_dims: S,
+        };
         let mut work = DiscWork::default();
         let mut grad = Mlp::zeros(disc.dims, true);
-        let l = disc_loss_grad(&disc, &xe, &xp, &u, gp_w, &mut work, &mut grad);
+        let l = disc_loss_grad(&disc, &xe, &xp, &u, pen, &mut work, &mut grad);
         assert!(l.gp > 1e-3, "the penalty is active");
+        assert!(l.state_slope > 1e-3, "D has a state slope");
+        // state_slope is the state columns' share of ‖∇ₓD‖², read back from the work buffers.
+        let (_, g) = work.gp_rows(B, d0);
+        let want: f64 = g
+            .chunks_exact(d0)
+            .map(|r| r[..S].iter().map(|x| x * x).sum::<f64>())
+            .sum::<f64>()
+            / B as f64;
+        assert!((l.state_slope - want).abs() < 1e-12 * want.max(1.0));
         let mut p = disc.data.clone();
         let mut f = |p: &[f64]| {
             let mut m = disc.clone();
             m.data.copy_from_slice(p);
             let mut g = Mlp::zeros(m.dims, true);
-            let l = disc_loss_grad(&m, &xe, &xp, &u, gp_w, &mut DiscWork::default(), &mut g);
-            l.gan + gp_w * l.gp
+            let l = disc_loss_grad(&m, &xe, &xp, &u, pen, &mut DiscWork::default(), &mut g);
+            l.gan + gp_w * l.gp + slope_w * l.state_slope
         };
         compare(
-            &format!("disc (gp weight {gp_w})"),
+            &format!("disc (gp weight {gp_w}, state slope weight {slope_w})"),
             &mut p,
             &grad.data,
             &mut f,

@@ -36,7 +36,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut value = |x: &[f32]| {
         if let Some(d) = dac {
             let (s, a) = x.split_at(x.len() - act_dim);
-            return f64::from(d.reward(s, a, act_dim)[0]);
+            return f64::from(d.logit(s, a, act_dim)[0]);
         }
         nu.forward_row(x, &mut scratch, &mut out);
         let f = f64::from(out[0]);

@@ -462,6 +462,11 @@ mod tests {
                 "algo: dac\nlearner: {dac: {sac_expert_fraction: 1.5}}",
                 "dac.sac_expert_fraction",
             ),
+            ("algo: dac\nlearner: {dac: {reward: softplus}}", "gail"),
+            (
+                "algo: dac\nlearner: {dac: {disc_state_slope_weight: -1}}",
+                "dac.disc_state_slope_weight",
+            ),
         ] {
             let e = Config::from_yaml(yaml, "t").unwrap_err().to_string();
             assert!(e.contains(key), "{yaml}: {e}");
@@ -477,6 +482,16 @@ mod tests {
         .unwrap();
         let d = c.learner.dac_params();
         assert_eq!((d.critic_lr, d.target_entropy), (3e-4, Some(-1.5)));
+        assert_eq!(
+            d.reward,
+            sparsedice_core::DacReward::Logit,
+            "the reference's reward"
+        );
+        let g = Config::from_yaml("algo: dac\nlearner: {dac: {reward: gail}}\n", "t").unwrap();
+        assert_eq!(
+            g.learner.dac_params().reward,
+            sparsedice_core::DacReward::Gail
+        );
         assert_eq!(d.disc_lr, 1e-3, "unset keys keep their defaults");
         assert_eq!(c.exploration.resolve(c.algo), Exploration::Sample);
         assert_eq!(
