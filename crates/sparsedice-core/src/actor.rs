@@ -9,8 +9,7 @@ use std::cell::RefCell;
 
 use serde::{Deserialize, Serialize};
 
-use crate::linalg::{self, gemm};
-use crate::nn::Mlp;
+use crate::nn::{Mlp, mlp_backward};
 use crate::real::Real;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -231,79 +230,5 @@ impl<T: Real> ActorCache<T> {
             &mut self.dz2,
             &mut self.dz1,
         );
-    }
-}
-
-/// Backward through `out = relu(relu(x W0 + b0) W1 + b1) W2 + b2` from `dout` (`[n, d3]`),
-/// accumulating parameter gradients into `grad`:
-/// `∂W2 = h2ᵀ dout`, `dz2 = (dout W2ᵀ) ⊙ [h2 > 0]`, `∂W1 = h1ᵀ dz2`,
-/// `dz1 = (dz2 W1ᵀ) ⊙ [h1 > 0]`, `∂W0 = xᵀ dz1`; biases are column sums.
-#[allow(clippy::too_many_arguments)]
-pub fn mlp_backward<T: Real>(
-    net: &Mlp<T>,
-    grad: &mut Mlp<T>,
-    n: usize,
-    x: &[T],
-    h1: &[T],
-    h2: &[T],
-    dout: &[T],
-    dz2: &mut [T],
-    dz1: &mut [T],
-) {
-    let [d0, d1, d2, d3] = net.dims;
-    gemm(
-        grad.w_mut(2),
-        linalg::t(h2, n, d2),
-        linalg::n(dout, n, d3),
-        true,
-    );
-    if net.out_bias {
-        col_sum_add(grad.b_mut(2), &dout[..n * d3]);
-    }
-    gemm(
-        &mut dz2[..n * d2],
-        linalg::n(dout, n, d3),
-        linalg::t(net.w(2), d2, d3),
-        false,
-    );
-    relu_mask(&mut dz2[..n * d2], &h2[..n * d2]);
-    col_sum_add(grad.b_mut(1), &dz2[..n * d2]);
-    gemm(
-        grad.w_mut(1),
-        linalg::t(h1, n, d1),
-        linalg::n(dz2, n, d2),
-        true,
-    );
-    gemm(
-        &mut dz1[..n * d1],
-        linalg::n(dz2, n, d2),
-        linalg::t(net.w(1), d1, d2),
-        false,
-    );
-    relu_mask(&mut dz1[..n * d1], &h1[..n * d1]);
-    col_sum_add(grad.b_mut(0), &dz1[..n * d1]);
-    gemm(
-        grad.w_mut(0),
-        linalg::t(x, n, d0),
-        linalg::n(dz1, n, d1),
-        true,
-    );
-}
-
-/// `dz ← dz ⊙ [h > 0]` (relu'(0) = 0).
-pub fn relu_mask<T: Real>(dz: &mut [T], h: &[T]) {
-    let zero = T::lit(0.0);
-    // A select, not a branch: the mask is data-dependent and would mispredict.
-    for (d, &hh) in dz.iter_mut().zip(h) {
-        *d = if hh > zero { *d } else { zero };
-    }
-}
-
-/// `acc[j] += Σ_i m[i, j]`.
-pub fn col_sum_add<T: Real>(acc: &mut [T], m: &[T]) {
-    for row in m.chunks_exact(acc.len()) {
-        for (a, &x) in acc.iter_mut().zip(row) {
-            *a += x;
-        }
     }
 }

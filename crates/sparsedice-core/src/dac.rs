@@ -26,12 +26,12 @@ use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
-use crate::actor::{Actor, ActorCache, col_sum_add, mlp_backward, relu_mask};
+use crate::actor::{Actor, ActorCache};
 use crate::config::{DacParams, DacReward, HyperParams};
 use crate::error::CoreError;
 use crate::learner::check_finite;
 use crate::linalg::{self, gemm};
-use crate::nn::{Mlp, dot};
+use crate::nn::{Mlp, col_sum_add, dot, mlp_backward, relu_mask};
 use crate::optim::{Adam, orth_reg, polyak};
 use crate::real::{Real, sigmoid};
 

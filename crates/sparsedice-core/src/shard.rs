@@ -20,9 +20,9 @@
 //! reaches every parameter like an ordinary row. Both are folded into one GEMM per kernel:
 //! `∂W1 = L1ᵀ δ2` with `L1 = uf h1 (+ dA)`, `∂W0 = L0ᵀ δ1` with `L0 = uf x (+ Gq)`.
 
-use crate::actor::{Actor, ActorCache, relu_mask};
+use crate::actor::{Actor, ActorCache};
 use crate::linalg::{self, gemm};
-use crate::nn::Mlp;
+use crate::nn::{Mlp, relu_mask};
 use crate::plan::{Coefs, Plan, Sample, Src, Term};
 use crate::prof::{Clock, Phase, Prof};
 use crate::real::{Real, sigmoid};

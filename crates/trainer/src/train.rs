@@ -756,8 +756,10 @@ fn update(run: &mut Run, bc: bool, buffers: &mut BatchBuffers, opts: &TrainOptio
         let own = match run.cfg.algo {
             Algo::Bc => matches!(name, "pi_loss" | "orth_reg" | "bc_loss"),
             Algo::Dac => {
-                matches!(name, "nu_loss" | "pi_loss" | "orth_reg" | "bc" | "state_slope")
-                    || sparsedice_core::DacStats::NAMES.contains(&name)
+                matches!(
+                    name,
+                    "nu_loss" | "pi_loss" | "orth_reg" | "bc" | "state_slope"
+                ) || sparsedice_core::DacStats::NAMES.contains(&name)
             }
             Algo::ValueDice | Algo::SparseDice => name != "bc_loss",
         };
