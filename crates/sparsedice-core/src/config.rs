@@ -162,8 +162,7 @@ pub enum DacReward {
 impl DacReward {
     /// The reward of one discriminator logit.
     pub fn of_logit(self, l: f32) -> f32 {
-        // softplus(x) = max(x, 0) + ln(1 + e^{−|x|}), exact for large |x| in f32.
-        let softplus = |x: f32| x.max(0.0) + (-x.abs()).exp().ln_1p();
+        use crate::dac::softplus;
         match self {
             DacReward::Logit => l,
             DacReward::Gail => softplus(l),

@@ -23,10 +23,17 @@ fn forms_match_their_definitions_and_stay_finite() {
         // −log(1 − σ(l)) and log σ(l), in f64 from their definitions.
         let want_g = softplus64(f64::from(l));
         let want_d = -softplus64(-f64::from(l));
-        assert!((f64::from(g) - want_g).abs() <= 1e-6 * want_g.abs().max(1e-30) + 1e-30);
-        assert!((f64::from(d) - want_d).abs() <= 1e-6 * want_d.abs().max(1e-30) + 1e-30);
-        assert!(g > 0.0 && g.is_finite(), "gail({l}) = {g}");
-        assert!(d < 0.0 && d.is_finite(), "log_d({l}) = {d}");
+        // Absolute 1e-7: below f32's ε, 1 + e^{−|l|} rounds to 1 and the tail to 0.
+        assert!(
+            (f64::from(g) - want_g).abs() <= 1e-6 * want_g.abs() + 1e-7,
+            "gail({l})"
+        );
+        assert!(
+            (f64::from(d) - want_d).abs() <= 1e-6 * want_d.abs() + 1e-7,
+            "log_d({l})"
+        );
+        assert!(g >= 0.0 && g.is_finite(), "gail({l}) = {g}");
+        assert!(d <= 0.0 && d.is_finite(), "log_d({l}) = {d}");
         // softplus(l) − softplus(−l) = l: the forms differ from the logit by a per-step bias.
         assert!((g + d - l).abs() <= 1e-5 * l.abs().max(1.0), "l = {l}");
     }
