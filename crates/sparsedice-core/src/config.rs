@@ -210,6 +210,10 @@ pub struct DacParams {
     /// alone, so that with few examples D cannot reward *which states are examples* (0 = off,
     /// the reference DAC).
     pub disc_state_slope_weight: f64,
+    /// Class prior η ∈ [0, 1) of the positive-unlabeled discriminator loss
+    /// ([`crate::dac::DiscObjective::pu_prior`]): the policy rows count as unlabeled, η of them
+    /// expert-like (0 = the GAN loss, the reference DAC).
+    pub disc_pu_prior: f64,
 }
 
 impl Default for DacParams {
@@ -229,6 +233,7 @@ impl Default for DacParams {
             sac_expert_fraction: None,
             reward: DacReward::Logit,
             disc_state_slope_weight: 0.0,
+            disc_pu_prior: 0.0,
         }
     }
 }
@@ -276,6 +281,12 @@ impl DacParams {
             return bad(
                 "dac.sac_expert_fraction",
                 format!("must be in [0, 1], got {f}"),
+            );
+        }
+        if !(0.0..1.0).contains(&self.disc_pu_prior) {
+            return bad(
+                "dac.disc_pu_prior",
+                format!("must be in [0, 1), got {}", self.disc_pu_prior),
             );
         }
         if self.actor_update_freq == 0 {

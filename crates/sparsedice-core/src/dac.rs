@@ -147,21 +147,29 @@ impl<T: Real> DiscWork<T> {
 /// Discriminator loss values.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DiscLoss<T> {
-    /// `mean softplus(−D(x*)) + mean softplus(D(x))`.
+    /// The classification loss: `mean softplus(−D(x*)) + mean softplus(D(x))`, or with
+    /// [`DiscObjective::pu_prior`] η > 0 the positive-unlabeled form
+    /// `η mean softplus(−D(x*)) + max(0, pu_negative_risk)`.
     pub gan: T,
+    /// With η > 0: `mean softplus(D(x)) − η mean softplus(D(x*))`, the estimate of the
+    /// negative class's risk from the unlabeled policy rows; 0 when η = 0. Below 0, D has
+    /// overfitted (a risk cannot be negative), and [`disc_loss_grad`] returns the gradient of
+    /// `−pu_negative_risk` (plus the penalties) instead of the loss's.
+    pub pu_negative_risk: T,
     /// `mean (‖∇ₓD(x̂)‖ − 1)²` (unweighted).
     pub gp: T,
     /// Mean logit on expert and policy rows (how far apart D holds them).
     pub expert_logit: T,
     pub policy_logit: T,
     /// `mean ‖∂D/∂s(x̂)‖²`, D's slope in the state columns alone at the interpolates
-    /// (unweighted; computed whatever [`DiscPenalty::state_slope_weight`] is).
+    /// (unweighted; computed whatever [`DiscObjective::state_slope_weight`] is).
     pub state_slope: T,
 }
 
-/// The discriminator's penalties at the interpolates `x̂`.
+/// What the discriminator minimizes beyond the GAN loss: penalties at the interpolates `x̂`,
+/// and optionally the positive-unlabeled form of the loss itself.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct DiscPenalty {
+pub struct DiscObjective {
     /// λ of `λ mean (‖∇ₓD(x̂)‖ − 1)²`.
     pub gp_weight: f64,
     /// μ of `μ mean ‖∂D/∂s(x̂)‖²`: a D flat in the state cannot mark which states are the
@@ -169,12 +177,20 @@ pub struct DiscPenalty {
     pub state_slope_weight: f64,
     /// The leading columns of `x = s‖a` that are the state.
     pub state_dims: usize,
+    /// η ∈ [0, 1): 0 is the GAN loss. Above 0, the policy rows are *unlabeled*, a mixture
+    /// with share η of expert-like rows (Xu & Denil 2019, "Positive-Unlabeled Reward
+    /// Learning", with β = 0): `η E*[−log D] + max(0, E_π[−log(1−D)] − η E*[−log(1−D)])`,
+    /// stepped as non-negative PU learning (Kiryo et al. 2017): when the second term's inner
+    /// risk falls below 0, the step raises it instead. D cannot drive the policy's risk below
+    /// what η of expert-like rows would give, so it cannot grow as sure as the GAN loss lets
+    /// it from a few examples. (η → 0 is not the GAN loss: the expert term's weight is η.)
+    pub pu_prior: f64,
 }
 
-impl DiscPenalty {
+impl DiscObjective {
     /// The gradient penalty alone (the reference discriminator).
     pub fn gp(gp_weight: f64) -> Self {
-        DiscPenalty {
+        DiscObjective {
             gp_weight,
             ..Default::default()
         }
@@ -189,7 +205,7 @@ pub fn disc_loss_grad<T: Real>(
     expert_x: &[T],
     policy_x: &[T],
     u: &[T],
-    pen: DiscPenalty,
+    pen: DiscObjective,
     w: &mut DiscWork<T>,
     grad: &mut Mlp<T>,
 ) -> DiscLoss<T> {
@@ -214,15 +230,48 @@ pub fn disc_loss_grad<T: Real>(
     zeros(&mut dout, 3 * n);
     for i in 0..n {
         let (ze, zp) = (w.out[i], w.out[n + i]);
-        loss.gan += softplus(-ze) + softplus(zp);
         loss.expert_logit += ze;
         loss.policy_logit += zp;
-        dout[i] = (sigmoid(ze) - one) * inv_n;
-        dout[n + i] = sigmoid(zp) * inv_n;
     }
-    loss.gan *= inv_n;
     loss.expert_logit *= inv_n;
     loss.policy_logit *= inv_n;
+    if pen.pu_prior == 0.0 {
+        for i in 0..n {
+            let (ze, zp) = (w.out[i], w.out[n + i]);
+            loss.gan += softplus(-ze) + softplus(zp);
+            dout[i] = (sigmoid(ze) - one) * inv_n;
+            dout[n + i] = sigmoid(zp) * inv_n;
+        }
+        loss.gan *= inv_n;
+    } else {
+        // Positive risk η E*[sp(−z)], negative risk E_π[sp(z)] − η E*[sp(z)], clipped at 0.
+        let eta = T::lit(pen.pu_prior);
+        let (mut pos, mut neg) = (T::lit(0.0), T::lit(0.0));
+        for i in 0..n {
+            let (ze, zp) = (w.out[i], w.out[n + i]);
+            pos += softplus(-ze);
+            neg += softplus(zp) - eta * softplus(ze);
+        }
+        let (pos, neg) = (eta * pos * inv_n, neg * inv_n);
+        loss.pu_negative_risk = neg;
+        // At or above 0: descend on pos + neg. Below: the step ascends on neg alone, pushing
+        // the policy rows' logits back up (nnPU, Kiryo et al. 2017, Alg. 1, γ = 1): a clip
+        // alone would leave the positive risk to raise the examples' logits without end.
+        let active = neg >= T::lit(0.0);
+        loss.gan = pos + if active { neg } else { T::lit(0.0) };
+        let sign = if active { one } else { -one };
+        for i in 0..n {
+            let (ze, zp) = (w.out[i], w.out[n + i]);
+            // ∂/∂z* of η sp(−z) is η(σ(z) − 1); of −η sp(z) it is −η σ(z).
+            let pos_grad = if active {
+                eta * (sigmoid(ze) - one)
+            } else {
+                T::lit(0.0)
+            };
+            dout[i] = (pos_grad - sign * eta * sigmoid(ze)) * inv_n;
+            dout[n + i] = sign * sigmoid(zp) * inv_n;
+        }
+    }
 
     // GP rows, unit backward: δ2 = w2 ⊙ (1 − h2²), q1 = δ2 W1ᵀ, δ1 = q1 ⊙ (1 − h1²), g = δ1 W0ᵀ.
     let (h1g, h2g) = (&w.h1[2 * n * d1..], &w.h2[2 * n * d2..]);
@@ -1096,10 +1145,11 @@ impl DacState {
         let g_disc = work
             .g_disc
             .get_or_insert_with(|| Mlp::zeros(self.disc.dims, true));
-        let pen = DiscPenalty {
+        let pen = DiscObjective {
             gp_weight: p.disc_gp_weight,
             state_slope_weight: p.disc_state_slope_weight,
             state_dims: sd,
+            pu_prior: p.disc_pu_prior,
         };
         let dl = disc_loss_grad(
             &self.disc,

@@ -18,7 +18,7 @@ use rand_pcg::Pcg64;
 use crate::actor::{Actor, ActorCache};
 use crate::config::{DacParams, HyperParams};
 use crate::dac::{
-    DacBatch, DacCtx, DacNoise, DacState, DacWork, DiscPenalty, DiscWork, SacWork, actor_bc_grad,
+    DacBatch, DacCtx, DacNoise, DacState, DacWork, DiscObjective, DiscWork, SacWork, actor_bc_grad,
     actor_loss_grad, critic_loss_grad, disc_forward, disc_loss_grad,
 };
 use crate::error::CoreError;
@@ -233,6 +233,7 @@ impl DacCase {
             sac_expert_fraction: None,
             reward: crate::config::DacReward::Logit,
             disc_state_slope_weight: 0.0,
+            disc_pu_prior: 0.0,
         };
         (hp, dp)
     }
@@ -369,7 +370,7 @@ pub fn run_dac_steps<T: Real>(case: &DacCase) -> Result<BTreeMap<String, Array>,
         &xe,
         &xp,
         &u,
-        DiscPenalty::gp(0.0),
+        DiscObjective::gp(0.0),
         &mut dw,
         &mut g_gan,
     );
@@ -380,7 +381,7 @@ pub fn run_dac_steps<T: Real>(case: &DacCase) -> Result<BTreeMap<String, Array>,
         &xe,
         &xp,
         &u,
-        DiscPenalty::gp(1.0),
+        DiscObjective::gp(1.0),
         &mut dw,
         &mut g_unit,
     );
@@ -390,7 +391,7 @@ pub fn run_dac_steps<T: Real>(case: &DacCase) -> Result<BTreeMap<String, Array>,
         &xe,
         &xp,
         &u,
-        DiscPenalty::gp(gp_w),
+        DiscObjective::gp(gp_w),
         &mut dw,
         &mut g_disc,
     );

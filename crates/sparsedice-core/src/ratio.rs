@@ -25,7 +25,7 @@ use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{DiscRatioParams, HyperParams};
-use crate::dac::{DiscPenalty, DiscWork, disc_forward, disc_loss_grad, glorot_mlp};
+use crate::dac::{DiscObjective, DiscWork, disc_forward, disc_loss_grad, glorot_mlp};
 use crate::nn::Mlp;
 use crate::optim::Adam;
 use crate::real::Real;
@@ -166,7 +166,7 @@ impl RatioDisc {
             &w.x_expert,
             &w.x_rb,
             &w.u,
-            DiscPenalty::gp(p.disc_gp_weight),
+            DiscObjective::gp(p.disc_gp_weight),
             &mut w.disc,
             grad,
         );

@@ -10,7 +10,7 @@ use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
 use sparsedice_core::actor::Actor;
 use sparsedice_core::dac::{
-    DiscPenalty, DiscWork, SacWork, actor_bc_grad, actor_loss_grad, critic_loss_grad,
+    DiscObjective, DiscWork, SacWork, actor_bc_grad, actor_loss_grad, critic_loss_grad,
     disc_loss_grad, log1m_tanh2, softplus,
 };
 use sparsedice_core::nn::Mlp;
@@ -113,10 +113,11 @@ fn discriminator_gan_loss_and_gradient_penalty() {
     let u: Vec<f64> = (0..B).map(|_| rng.random::<f64>()).collect();
     // The state slope alone, the penalty alone, both (S of the S + A columns are the state).
     for (gp_w, slope_w) in [(0.0, 0.0), (10.0, 0.0), (0.0, 3.0), (10.0, 3.0)] {
-        let pen = DiscPenalty {
+        let pen = DiscObjective {
             gp_weight: gp_w,
             state_slope_weight: slope_w,
             state_dims: S,
+            pu_prior: 0.0,
         };
         let mut work = DiscWork::default();
         let mut grad = Mlp::zeros(disc.dims, true);
@@ -146,6 +147,70 @@ fn discriminator_gan_loss_and_gradient_penalty() {
             &mut f,
         );
     }
+}
+
+/// The positive-unlabeled loss (`pu_prior` η > 0) on both sides of its clip: its value against
+/// the definition on D's logits, and its step (with the penalties) by central differences of
+/// the loss, or below the clip of the negated negative risk.
+#[test]
+fn discriminator_positive_unlabeled_loss() {
+    let d0 = S + A;
+    let sp = |z: f64| (1.0 + z.exp()).ln();
+    let (mut seen_active, mut seen_clipped) = (false, false);
+    for seed in 0..40u64 {
+        let mut rng = Pcg64::seed_from_u64(100 + seed);
+        let disc = noisy_mlp(&mut rng, [d0, H, H + 2, 1], 0.5);
+        let xe = normal(&mut rng, B * d0, 1.5);
+        let xp = normal(&mut rng, B * d0, 1.5);
+        let u: Vec<f64> = (0..B).map(|_| rng.random::<f64>()).collect();
+        let pen = DiscObjective {
+            gp_weight: 10.0,
+            state_slope_weight: 3.0,
+            state_dims: S,
+            pu_prior: 0.7,
+        };
+        let mut work = DiscWork::default();
+        let mut grad = Mlp::zeros(disc.dims, true);
+        let l = disc_loss_grad(&disc, &xe, &xp, &u, pen, &mut work, &mut grad);
+        let (ze, zp) = work.logits(B);
+        let pos = 0.7 * ze.iter().map(|&z| sp(-z)).sum::<f64>() / B as f64;
+        let neg = (zp.iter().map(|&z| sp(z)).sum::<f64>()
+            - 0.7 * ze.iter().map(|&z| sp(z)).sum::<f64>())
+            / B as f64;
+        assert!((l.pu_negative_risk - neg).abs() < 1e-12, "seed {seed}");
+        assert!((l.gan - (pos + neg.max(0.0))).abs() < 1e-12, "seed {seed}");
+        // Away from the kink only: a difference step must not cross it.
+        if neg.abs() < 1e-3 || (neg > 0.0 && seen_active) || (neg < 0.0 && seen_clipped) {
+            continue;
+        }
+        let mut p = disc.data.clone();
+        let mut f = |p: &[f64]| {
+            let mut m = disc.clone();
+            m.data.copy_from_slice(p);
+            let mut g = Mlp::zeros(m.dims, true);
+            let l = disc_loss_grad(&m, &xe, &xp, &u, pen, &mut DiscWork::default(), &mut g);
+            // Below 0 the step ascends on the negative risk alone (nnPU).
+            let data = if l.pu_negative_risk >= 0.0 {
+                l.gan
+            } else {
+                -l.pu_negative_risk
+            };
+            data + 10.0 * l.gp + 3.0 * l.state_slope
+        };
+        let regime = if neg > 0.0 { "active" } else { "clipped" };
+        compare(
+            &format!("disc, positive-unlabeled ({regime}, seed {seed})"),
+            &mut p,
+            &grad.data,
+            &mut f,
+        );
+        seen_active |= neg > 0.0;
+        seen_clipped |= neg < 0.0;
+    }
+    assert!(
+        seen_active && seen_clipped,
+        "both sides of the clip checked: active {seen_active}, clipped {seen_clipped}"
+    );
 }
 
 #[test]

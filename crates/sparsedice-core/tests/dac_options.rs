@@ -1,6 +1,7 @@
 //! DAC's options beside the reference: `dac.reward` (the three reward forms of the
 //! discriminator's logit, paid to the critics while D's own step does not depend on them) and
-//! `dac.disc_state_slope_weight` (D's slope in the state, logged and penalised).
+//! `dac.disc_state_slope_weight` (D's slope in the state, logged and penalised) and
+//! `dac.disc_pu_prior` (the positive-unlabeled discriminator loss).
 
 mod support;
 use sparsedice_core::{Algo, DacParams, DacReward, HyperParams};
@@ -132,4 +133,44 @@ fn the_state_slope_penalty_flattens_the_discriminator_in_the_state() {
     );
     // The gradient penalty still holds ‖∇D‖ near 1: the slope moved to the action columns.
     assert!(gp_on.is_finite() && gp_off.is_finite());
+}
+
+/// `dac.disc_pu_prior`: treating the policy rows as unlabeled keeps D from separating them
+/// from the examples as far as the GAN loss does.
+#[test]
+fn the_positive_unlabeled_loss_keeps_the_discriminator_less_sure() {
+    let margin_after = |eta: f64| {
+        let hp = HyperParams {
+            dac: Some(DacParams {
+                disc_pu_prior: eta,
+                disc_hidden: 16,
+                disc_lr: 1e-2,
+                ..Default::default()
+            }),
+            ..hp()
+        };
+        let mut l = learner(Algo::Dac, &hp, 3);
+        let mut margin = 0.0;
+        for k in 0..600 {
+            let d = Data::new(k % 5);
+            let st = l.update(&d.batch()).expect("update");
+            let dac = st.dac.expect("dac stats");
+            assert!(dac.disc_loss.is_finite());
+            margin = dac.disc_expert_logit - dac.disc_policy_logit;
+        }
+        margin
+    };
+    // Expert and policy rows come from one distribution here, so the larger η, the closer
+    // to the truth, and the less D may separate them.
+    let m = [0.0, 0.3, 0.7, 0.9].map(margin_after);
+    assert!(
+        m[0] > 0.5,
+        "the GAN discriminator separates the rows: {}",
+        m[0]
+    );
+    assert!(
+        m[1] < m[0] && m[2] < m[1] && m[3] < m[2],
+        "margins by η = 0, 0.3, 0.7, 0.9: {m:?}"
+    );
+    assert!(m[3] < 0.5 * m[0], "η = 0.9 vs the GAN loss: {m:?}");
 }

@@ -467,6 +467,14 @@ mod tests {
                 "algo: dac\nlearner: {dac: {disc_state_slope_weight: -1}}",
                 "dac.disc_state_slope_weight",
             ),
+            (
+                "algo: dac\nlearner: {dac: {disc_pu_prior: 1.0}}",
+                "dac.disc_pu_prior",
+            ),
+            (
+                "algo: dac\nlearner: {dac: {disc_pu_prior: -0.1}}",
+                "dac.disc_pu_prior",
+            ),
         ] {
             let e = Config::from_yaml(yaml, "t").unwrap_err().to_string();
             assert!(e.contains(key), "{yaml}: {e}");

@@ -6,13 +6,14 @@ use trainer::Config;
 
 /// Keys added after some of the committed runs: their files lack these lines, and the default
 /// printed here is what those runs used.
-const ADDED_LATER: [&str; 6] = [
+const ADDED_LATER: [&str; 7] = [
     "  state_slope_weight: 0.0",
     "    bc_weight: 0.0",
     "    sac_expert_fraction: null",
     "  disc_ratio: null",
     "    reward: logit",
     "    disc_state_slope_weight: 0.0",
+    "    disc_pu_prior: 0.0",
 ];
 
 fn config_files(dir: &Path, out: &mut Vec<PathBuf>) {
