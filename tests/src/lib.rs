@@ -1,5 +1,6 @@
-//! Shared helpers for the cross-crate tests: paths to ../shared, scratch directories, the
-//! real `trainer` binary, and a tiny pure-Rust environment with its own demonstrations.
+//! Shared helpers for the cross-crate tests and the `trainer` binary's tests
+//! (`crates/trainer/tests`): paths to ../shared, scratch directories, run-directory
+//! comparisons, and a tiny pure-Rust environment with its own demonstrations.
 
 use demos::{End, Trajectory};
 use envs::{Env, EnvError, EnvSnapshot, Step};
@@ -7,8 +8,6 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::sync::OnceLock;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 pub mod fuzz;
@@ -63,26 +62,6 @@ pub fn scratch(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-/// The real `trainer` binary, built (once per test process) with the profile the tests use.
-pub fn trainer_bin() -> &'static Path {
-    static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        let exe = std::env::current_exe().unwrap();
-        let profile_dir = exe.parent().and_then(Path::parent).unwrap().to_path_buf();
-        let release = profile_dir.file_name().is_some_and(|n| n == "release");
-        let mut cmd = Command::new(env!("CARGO"));
-        cmd.args(["build", "-q", "-p", "trainer", "--bin", "trainer"]);
-        if release {
-            cmd.arg("--release");
-        }
-        let status = cmd.current_dir(repo_root()).status().unwrap();
-        assert!(status.success(), "building the trainer binary failed");
-        let bin = profile_dir.join("trainer");
-        assert!(bin.is_file(), "trainer binary not at {}", bin.display());
-        bin
-    })
 }
 
 /// Rows of a metrics CSV without the timing columns (the only ones allowed to differ).

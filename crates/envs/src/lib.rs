@@ -10,6 +10,7 @@
 
 mod env;
 pub mod expert;
+#[cfg(feature = "oracle")]
 pub mod gymref;
 pub mod models;
 pub mod np_random;

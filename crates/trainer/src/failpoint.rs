@@ -1,6 +1,6 @@
 //! Test-only fail points: a crash or a failed write at an exact place (inside a checkpoint
 //! write, between two halves of a metrics line, at the n-th env step), so the tests of
-//! `tests/kill9.rs` and `tests/full_disk.rs` can prove what a crash or a full disk leaves
+//! `crates/trainer/tests/kill9.rs` and `full_disk.rs` can prove what a crash or a full disk leaves
 //! behind. Compiled only into debug builds (the dev and test profiles, which the tests use);
 //! in a release build [`hit`] is an empty inline function and the environment is never read.
 //!

@@ -2,7 +2,10 @@
 //! a tiny experiment runs through `trainer sweep --results`, is skipped when rerun, and the
 //! store refuses a run of another config under the same name; `--dry-run` prints an estimate.
 
-use sparsedice_tests::{datasets_dir, repo_root, scratch, trainer_bin};
+mod support;
+use support::trainer_bin;
+
+use sparsedice_tests::{datasets_dir, repo_root, scratch};
 use std::path::Path;
 use std::process::{Command, Output};
 

@@ -4,7 +4,10 @@
 //! temporary file is left, and once space is back the same command resumes and ends equal to
 //! an uninterrupted run.
 
-use sparsedice_tests::{assert_same_run, scratch, small_demos, temp_files, trainer_bin};
+mod support;
+use support::trainer_bin;
+
+use sparsedice_tests::{assert_same_run, scratch, small_demos, temp_files};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

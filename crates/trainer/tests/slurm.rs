@@ -11,7 +11,9 @@
 //! the `--slurm` resubmission (only that run) finishes it to the uninterrupted result. Without
 //! the Slurm binaries these cases fail and say to run `.ci/run`: they never pass silently.
 
-use sparsedice_tests::trainer_bin;
+mod support;
+use support::trainer_bin;
+
 use sparsedice_tests::{assert_run_dir_complete, assert_same_curves, datasets_dir, scratch};
 use std::io::Read;
 use std::path::{Path, PathBuf};

@@ -9,9 +9,12 @@
 //! crates/trainer/src/failpoint.rs); a release-profile test run has none and uses timed kills
 //! only.
 
+mod support;
+use support::trainer_bin;
+
 use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
-use sparsedice_tests::{assert_same_run, scratch, small_demos, temp_files, trainer_bin};
+use sparsedice_tests::{assert_same_run, scratch, small_demos, temp_files};
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};

@@ -1,9 +1,10 @@
 //! The real `trainer` binary: a short SparseDice run per MuJoCo env (run directory and CSV
 //! checked), resume after `--stop-after-env-steps` and after SIGINT, exit codes, `trainer eval`.
 
-use sparsedice_tests::{
-    assert_run_dir_complete, assert_same_curves, datasets_dir, scratch, trainer_bin,
-};
+mod support;
+use support::trainer_bin;
+
+use sparsedice_tests::{assert_run_dir_complete, assert_same_curves, datasets_dir, scratch};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
