@@ -211,7 +211,7 @@ pub struct DacParams {
     /// the reference DAC).
     pub disc_state_slope_weight: f64,
     /// Class prior η ∈ [0, 1) of the positive-unlabeled discriminator loss
-    /// ([`crate::dac::DiscObjective::pu_prior`]): the policy rows count as unlabeled, η of them
+    /// (`DiscObjective::pu_prior` in `dac.rs`): the policy rows count as unlabeled, η of them
     /// expert-like (0 = the GAN loss, the reference DAC).
     pub disc_pu_prior: f64,
 }
@@ -301,7 +301,7 @@ impl DacParams {
 /// discriminator's density ratio `d^E/d^R(s, a)` take their place (`E_E[f] = E_R[(d^E/d^R) f]`),
 /// so no expert successor `s*′` enters the objective: the ratio comes from an (s, a) GAN
 /// discriminator (expert vs replay, gradient penalty at interpolates, as DAC's) whose logit is
-/// `log d^E/d^R`. See [`crate::ratio`].
+/// `log d^E/d^R`. See `ratio.rs`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DiscRatioParams {

@@ -131,12 +131,14 @@ pub struct DiscWork<T> {
 }
 
 impl<T: Real> DiscWork<T> {
+    #[cfg(feature = "oracle")]
     /// After [`disc_loss_grad`] on `n` rows: the logits of the expert rows and of the policy
     /// rows (`n` each).
     pub fn logits(&self, n: usize) -> (&[T], &[T]) {
         (&self.out[..n], &self.out[n..2 * n])
     }
 
+    #[cfg(feature = "oracle")]
     /// After [`disc_loss_grad`] on `n` rows of width `d0`: the penalty's interpolates `x̂` and
     /// `∇ₓD(x̂)`, both `[n, d0]`.
     pub fn gp_rows(&self, n: usize, d0: usize) -> (&[T], &[T]) {

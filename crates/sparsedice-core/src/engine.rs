@@ -143,13 +143,16 @@ impl<T: Real> Engine<T> {
         }
     }
 
+    #[cfg(feature = "oracle")]
     /// Global block `k` of the gathered ν values.
     pub fn nu_values(&self, k: usize) -> &[T] {
         &self.gv[k * self.batch..(k + 1) * self.batch]
     }
+    #[cfg(feature = "oracle")]
     pub fn tgt_values(&self, k: usize) -> &[T] {
         &self.gtv[k * self.batch..(k + 1) * self.batch]
     }
+    #[cfg(feature = "oracle")]
     pub fn gp_norms(&self) -> &[T] {
         &self.gnorm
     }

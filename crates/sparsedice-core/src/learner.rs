@@ -399,7 +399,7 @@ impl Learner {
         Ok(())
     }
 
-    /// Seconds spent per phase since the work buffers were built (see [`crate::prof::PHASES`]).
+    /// Seconds spent per phase since the work buffers were built (named in `prof.rs`'s `PHASES`).
     pub fn profile(&self) -> Prof {
         let Some(w) = self.work.as_deref() else {
             return Prof::default();

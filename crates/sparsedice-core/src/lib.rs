@@ -6,44 +6,52 @@
 //! finite-difference checks run the very same code in f64.
 //!
 //! Entry point: [`Learner`]. The exact math is in `valuedice.rs`, `sparsedice.rs`, `bc.rs`,
-//! and the stacked passes in `shard.rs`.
+//! `dac.rs`, and the stacked passes in `shard.rs`. Those modules are internal: the feature
+//! `oracle` makes them public for the gradient checks and the reference cases, and `bench`
+//! builds the probe and benchmark binaries.
 
 // Index loops over rows/columns read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
 
+/// Modules a user of the crate does not need: public (and hidden from the docs) only with the
+/// `oracle` feature, for the gradient checks, the reference cases and the benchmarks.
+macro_rules! internal {
+    ($($m:ident),* $(,)?) => {$(
+        #[cfg(feature = "oracle")]
+        #[doc(hidden)]
+        pub mod $m;
+        #[cfg(not(feature = "oracle"))]
+        mod $m;
+    )*};
+}
+
 pub mod actor;
-pub mod bc;
-pub mod bn;
+mod config;
+mod error;
+pub mod learner;
+pub mod nn;
+pub mod optim;
+
+internal!(
+    bc, bn, dac, engine, linalg, plan, prof, ratio, real, shard, sparsedice, valuedice
+);
+
 #[cfg(feature = "oracle")]
 pub mod case;
-pub mod config;
-pub mod dac;
 #[cfg(feature = "oracle")]
 pub mod dac_case;
-pub mod engine;
-pub mod error;
-pub mod learner;
-pub mod linalg;
-pub mod nn;
 #[cfg(feature = "oracle")]
 pub mod npz;
-pub mod optim;
-pub mod plan;
-pub mod prof;
-pub mod ratio;
-pub mod real;
-pub mod shard;
-pub mod sparsedice;
-pub mod valuedice;
 
 pub use actor::Actor;
 pub use config::{
     Algo, BatchNorm, BcLoss, ContrastActions, DacParams, DacReward, DiscRatioParams, GpOn,
     HyperParams, MAX_HIDDEN, SparseDiceWeights,
 };
-pub use dac::DacStats;
+pub use dac::{DacState, DacStats};
 pub use error::CoreError;
 pub use learner::{Batch, Learner, SyntheticBatch, UpdateStats};
 pub use nn::Mlp;
 pub use plan::{SD_TERM_NAMES, Term, Terms};
-pub use ratio::RatioStats;
+pub use prof::Prof;
+pub use ratio::{RatioDisc, RatioStats};

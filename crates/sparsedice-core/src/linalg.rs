@@ -24,6 +24,7 @@ pub struct Shape {
 static RECORD: AtomicBool = AtomicBool::new(false);
 static SHAPES: Mutex<BTreeMap<Shape, u64>> = Mutex::new(BTreeMap::new());
 
+#[cfg(feature = "oracle")]
 /// Starts (clearing what was recorded) or stops recording the f32 products' shapes.
 pub fn record_shapes(on: bool) {
     if on && let Ok(mut s) = SHAPES.lock() {
@@ -32,11 +33,13 @@ pub fn record_shapes(on: bool) {
     RECORD.store(on, Ordering::SeqCst);
 }
 
+#[cfg(feature = "oracle")]
 /// The shapes recorded since [`record_shapes`]`(true)`, with how often each occurred.
 pub fn recorded_shapes() -> BTreeMap<Shape, u64> {
     SHAPES.lock().map(|s| s.clone()).unwrap_or_default()
 }
 
+#[cfg(feature = "oracle")]
 /// Seconds per product of `shape` on contiguous random-ish f32 data, alone on this thread
 /// (best of three timings of `reps` products).
 pub fn time_shape(shape: Shape, reps: usize) -> f64 {
@@ -159,6 +162,7 @@ pub fn gemm<T: Real>(dst: &mut [T], a: Op<'_, T>, b: Op<'_, T>, add: bool) {
     faer::linalg::matmul::matmul(d, accum, a, b, T::lit(1.0), Par::Seq);
 }
 
+#[cfg(feature = "oracle")]
 /// Copies `rows` rows of width `w` from `src` (row stride `w`) into columns `col..col + w` of
 /// `dst` (row stride `dst_w`).
 pub fn put_cols<T: Copy>(

@@ -34,6 +34,7 @@ pub const SAMPLES: [Sample; 7] = [
     Sample::Bc,
     Sample::SelfImit,
 ];
+#[cfg(feature = "oracle")]
 pub const SAMPLE_NAMES: [&str; 7] = [
     "next_expert",
     "next_rb",
@@ -305,7 +306,7 @@ pub struct Terms {
     pub pi_loss: f64,
 }
 
-/// SparseDice's seven regularizers, numbered 1–7 as in the paper (see [`crate::sparsedice`])
+/// SparseDice's seven regularizers, numbered 1–7 as in the paper (see `sparsedice.rs`)
 /// (`Term::Bellman` is term 5); `t as usize` is the 0-based index into the weight and
 /// coefficient arrays.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

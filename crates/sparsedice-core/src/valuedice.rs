@@ -155,6 +155,7 @@ pub fn upstream<T: Real>(
     }
 }
 
+#[cfg(feature = "oracle")]
 /// The softmax weights `w_i` themselves (for the probe's `inter/dice/weights`).
 pub fn weight<T: Real>(dice: &Dice<T>, d: T, prior: f64) -> T {
     T::lit(prior) * (d - dice.max).exp() / dice.z
