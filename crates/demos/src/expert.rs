@@ -274,6 +274,17 @@ impl Normalizer {
         Self::from_states(&states, first.obs_dim())
     }
 
+    /// Counts every standard deviation below `floor` as `floor`: scale ≤ 1 / (floor + 1e-3).
+    /// A dimension the examples barely vary in (Ant's contact forces, constant 0 in most
+    /// bodies of the expert's file) otherwise gets scale up to 1000, and a policy state that
+    /// leaves it normalizes to hundreds. `floor` ≤ 0 changes nothing.
+    pub fn floor_std(&mut self, floor: f64) {
+        if floor > 0.0 {
+            let cap = (1.0 / (floor + Self::STD_EPS)) as f32;
+            self.scale.iter_mut().for_each(|s| *s = s.min(cap));
+        }
+    }
+
     /// shift 0, scale 1.
     pub fn identity(obs_dim: usize) -> Self {
         Self {

@@ -109,6 +109,25 @@ fn normalizer_rejects_empty_or_ragged_input() {
 }
 
 #[test]
+fn std_floor_caps_the_scale_of_nearly_constant_dims_only() {
+    // Dim 0 constant, dim 1 std 0.05, dim 2 std 3.
+    let rows = [1.0, 0.95, -3.0, 1.0, 1.05, 3.0];
+    let base = Normalizer::from_states(&rows, 3).unwrap();
+    let mut n = base.clone();
+    n.floor_std(0.0);
+    assert_eq!(n, base, "floor 0 is the reference");
+    n.floor_std(0.1);
+    let cap = (1.0f64 / 0.101) as f32;
+    assert_eq!(n.shift, base.shift);
+    assert_eq!(n.scale, vec![cap, cap, base.scale[2]]);
+    assert!(base.scale[0] == 1000.0 && base.scale[1] > cap && base.scale[2] < cap);
+    // A state 1 away from the constant dim normalizes to ≈ 9.9, not 1000.
+    let mut x = [0.0f32; 4];
+    n.observe(&[2.0, 1.0, 0.0], &mut x).unwrap();
+    assert!((x[0] - cap).abs() < 1e-4 && x[3] == 0.0, "{x:?}");
+}
+
+#[test]
 fn kept_terminal_steps_get_absorbing_transitions() {
     let all = read_npz(&dataset("Ant"), &spec("Ant")).unwrap();
     // trajectory 10 terminated after 185 steps, 11 ran to the limit

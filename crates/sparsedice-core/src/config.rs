@@ -214,6 +214,11 @@ pub struct DacParams {
     /// (`DiscObjective::pu_prior` in `dac.rs`): the policy rows count as unlabeled, η of them
     /// expert-like (0 = the GAN loss, the reference DAC).
     pub disc_pu_prior: f64,
+    /// Layer normalization (no gain or bias) before each hidden ReLU of both critics and
+    /// their targets: Q is then at most ‖W₂‖·√width in size, so it cannot run away on
+    /// inputs and actions the data never covered (RLPD, Ball et al. 2023). Off = the
+    /// reference critics.
+    pub critic_layer_norm: bool,
 }
 
 impl Default for DacParams {
@@ -234,6 +239,7 @@ impl Default for DacParams {
             reward: DacReward::Logit,
             disc_state_slope_weight: 0.0,
             disc_pu_prior: 0.0,
+            critic_layer_norm: false,
         }
     }
 }

@@ -31,7 +31,9 @@ use crate::config::{DacParams, DacReward, HyperParams};
 use crate::error::CoreError;
 use crate::learner::check_finite;
 use crate::linalg::{self, gemm};
-use crate::nn::{Mlp, col_sum_add, dot, mlp_backward, relu_mask};
+use crate::nn::{
+    Mlp, col_sum_add, dot, layer_norm_backward_rows, layer_norm_rows, mlp_backward, relu_mask,
+};
 use crate::optim::{Adam, orth_reg, polyak};
 use crate::real::{Real, sigmoid};
 
@@ -426,7 +428,9 @@ pub fn disc_loss_grad<T: Real>(
     loss
 }
 
-/// One ReLU critic's activations on a stack of rows.
+/// One ReLU critic's activations on a stack of rows. With `layer_norm` (`dac.critic_layer_norm`)
+/// each hidden layer is `h = relu(LN(x W + b))`, LN without gain or bias; `y1`, `y2` keep
+/// `LN(·)` and `r1`, `r2` its per-row 1/std for the backward pass.
 #[derive(Clone, Debug, Default)]
 pub struct QCache<T> {
     pub h1: Vec<T>,
@@ -435,22 +439,48 @@ pub struct QCache<T> {
     pub dout: Vec<T>,
     pub dz2: Vec<T>,
     pub dz1: Vec<T>,
+    y1: Vec<T>,
+    y2: Vec<T>,
+    r1: Vec<T>,
+    r2: Vec<T>,
 }
 
 impl<T: Real> QCache<T> {
-    fn forward(&mut self, q: &Mlp<T>, x: &[T], n: usize) {
-        let [_, d1, d2, _] = q.dims;
+    fn forward(&mut self, q: &Mlp<T>, x: &[T], n: usize, layer_norm: bool) {
+        let [d0, d1, d2, _] = q.dims;
         zeros(&mut self.h1, n * d1);
         zeros(&mut self.h2, n * d2);
         zeros(&mut self.out, n);
         zeros(&mut self.dout, n);
         zeros(&mut self.dz2, n * d2);
         zeros(&mut self.dz1, n * d1);
-        q.forward(x, n, &mut self.h1, &mut self.h2, &mut self.out);
+        if !layer_norm {
+            q.forward(x, n, &mut self.h1, &mut self.h2, &mut self.out);
+            return;
+        }
+        zeros(&mut self.y1, n * d1);
+        zeros(&mut self.y2, n * d2);
+        zeros(&mut self.r1, n);
+        zeros(&mut self.r2, n);
+        gemm(
+            &mut self.y1,
+            linalg::n(x, n, d0),
+            linalg::n(q.w(0), d0, d1),
+            false,
+        );
+        add_bias_ln_relu(&mut self.y1, q.b(0), &mut self.r1, &mut self.h1);
+        gemm(
+            &mut self.y2,
+            linalg::n(&self.h1, n, d1),
+            linalg::n(q.w(1), d1, d2),
+            false,
+        );
+        add_bias_ln_relu(&mut self.y2, q.b(1), &mut self.r2, &mut self.h2);
+        q.output(&self.h2, n, &mut self.out);
     }
 
     /// `dx = ∂(Σ dout·Q)/∂x` (no parameter gradients), `[n, d0]`.
-    fn input_grad(&mut self, q: &Mlp<T>, n: usize, dx: &mut [T]) {
+    fn input_grad(&mut self, q: &Mlp<T>, n: usize, layer_norm: bool, dx: &mut [T]) {
         let [d0, d1, d2, _] = q.dims;
         let w2 = q.w(2);
         for i in 0..n {
@@ -459,6 +489,9 @@ impl<T: Real> QCache<T> {
             }
         }
         relu_mask(&mut self.dz2, &self.h2);
+        if layer_norm {
+            layer_norm_backward_rows(&mut self.dz2, &self.y2, d2, &self.r2);
+        }
         gemm(
             &mut self.dz1,
             linalg::n(&self.dz2, n, d2),
@@ -466,6 +499,9 @@ impl<T: Real> QCache<T> {
             false,
         );
         relu_mask(&mut self.dz1, &self.h1);
+        if layer_norm {
+            layer_norm_backward_rows(&mut self.dz1, &self.y1, d1, &self.r1);
+        }
         gemm(
             &mut dx[..n * d0],
             linalg::n(&self.dz1, n, d1),
@@ -473,11 +509,81 @@ impl<T: Real> QCache<T> {
             false,
         );
     }
+
+    /// Parameter gradients of `Σ dout·Q` into `grad` (added), after [`QCache::forward`].
+    fn param_grad(&mut self, q: &Mlp<T>, n: usize, layer_norm: bool, x: &[T], grad: &mut Mlp<T>) {
+        if !layer_norm {
+            let c = self;
+            mlp_backward(
+                q, grad, n, x, &c.h1, &c.h2, &c.dout, &mut c.dz2, &mut c.dz1,
+            );
+            return;
+        }
+        let [d0, d1, d2, _] = q.dims;
+        {
+            let gw2 = grad.w_mut(2);
+            for i in 0..n {
+                for j in 0..d2 {
+                    gw2[j] += self.h2[i * d2 + j] * self.dout[i];
+                }
+            }
+        }
+        if q.out_bias {
+            grad.b_mut(2)[0] += self.dout[..n].iter().fold(T::lit(0.0), |a, &x| a + x);
+        }
+        let w2 = q.w(2);
+        for i in 0..n {
+            for j in 0..d2 {
+                self.dz2[i * d2 + j] = self.dout[i] * w2[j];
+            }
+        }
+        relu_mask(&mut self.dz2, &self.h2);
+        layer_norm_backward_rows(&mut self.dz2, &self.y2, d2, &self.r2);
+        col_sum_add(grad.b_mut(1), &self.dz2[..n * d2]);
+        gemm(
+            grad.w_mut(1),
+            linalg::t(&self.h1, n, d1),
+            linalg::n(&self.dz2, n, d2),
+            true,
+        );
+        gemm(
+            &mut self.dz1,
+            linalg::n(&self.dz2, n, d2),
+            linalg::t(q.w(1), d1, d2),
+            false,
+        );
+        relu_mask(&mut self.dz1, &self.h1);
+        layer_norm_backward_rows(&mut self.dz1, &self.y1, d1, &self.r1);
+        col_sum_add(grad.b_mut(0), &self.dz1[..n * d1]);
+        gemm(
+            grad.w_mut(0),
+            linalg::t(x, n, d0),
+            linalg::n(&self.dz1, n, d1),
+            true,
+        );
+    }
 }
+
+/// `y ← LN(y + b)` row by row, `h = relu(y)`.
+fn add_bias_ln_relu<T: Real>(y: &mut [T], b: &[T], rstd: &mut [T], h: &mut [T]) {
+    let d = b.len();
+    for row in y.chunks_exact_mut(d) {
+        for (v, &bb) in row.iter_mut().zip(b) {
+            *v += bb;
+        }
+    }
+    layer_norm_rows(y, d, rstd);
+    for (o, &v) in h.iter_mut().zip(y.iter()) {
+        *o = v.max(T::lit(0.0));
+    }
+}
+
 
 /// Buffers of the critic and actor steps (reused across updates).
 #[derive(Clone, Debug, Default)]
 pub struct SacWork<T> {
+    /// The critics' architecture (`dac.critic_layer_norm`), set by the caller.
+    pub layer_norm: bool,
     pub pi: Option<ActorCache<T>>,
     pub x: Vec<T>,
     pub q: [QCache<T>; 2],
@@ -565,8 +671,9 @@ pub fn critic_loss_grad<T: Real>(
     sample_with_logp(actor, s2, eps, &mut cache, &mut logp);
     zeros(&mut w.x, n * d0);
     concat_rows(&mut w.x, s2, &cache.a, n, sd, ad);
-    w.q[0].forward(&tgt_q[0], &w.x, n);
-    w.q[1].forward(&tgt_q[1], &w.x, n);
+    let ln = w.layer_norm;
+    w.q[0].forward(&tgt_q[0], &w.x, n, ln);
+    w.q[1].forward(&tgt_q[1], &w.x, n, ln);
     zeros(&mut w.y, n);
     let g = T::lit(gamma);
     for i in 0..n {
@@ -584,7 +691,7 @@ pub fn critic_loss_grad<T: Real>(
     out.reward *= inv_n;
     for k in 0..2 {
         let c = &mut w.q[k];
-        c.forward(&q[k], &w.x, n);
+        c.forward(&q[k], &w.x, n, ln);
         for i in 0..n {
             let diff = c.out[i] - w.y[i];
             out.loss += diff * diff * inv_n;
@@ -594,17 +701,7 @@ pub fn critic_loss_grad<T: Real>(
             }
         }
         grads[k].data.fill(T::lit(0.0));
-        mlp_backward(
-            &q[k],
-            &mut grads[k],
-            n,
-            &w.x,
-            &c.h1,
-            &c.h2,
-            &c.dout,
-            &mut c.dz2,
-            &mut c.dz1,
-        );
+        c.param_grad(&q[k], n, ln, &w.x, &mut grads[k]);
     }
     out
 }
@@ -644,8 +741,9 @@ pub fn actor_loss_grad<T: Real>(
     sample_with_logp(actor, s, eps, &mut cache, &mut logp);
     zeros(&mut w.x, n * d0);
     concat_rows(&mut w.x, s, &cache.a, n, sd, ad);
-    w.q[0].forward(&q[0], &w.x, n);
-    w.q[1].forward(&q[1], &w.x, n);
+    let ln = w.layer_norm;
+    w.q[0].forward(&q[0], &w.x, n, ln);
+    w.q[1].forward(&q[1], &w.x, n, ln);
     let mask: Vec<T> = (0..n)
         .map(|i| {
             if s[i * sd + sd - 1] == T::lit(0.0) {
@@ -673,7 +771,7 @@ pub fn actor_loss_grad<T: Real>(
     zeros(&mut w.dx, n * d0);
     for k in 0..2 {
         let mut dx = std::mem::take(&mut w.dx);
-        w.q[k].input_grad(&q[k], n, &mut dx);
+        w.q[k].input_grad(&q[k], n, ln, &mut dx);
         for i in 0..n {
             for j in 0..ad {
                 w.qa[i * ad + j] += dx[i * d0 + sd + j];
@@ -971,6 +1069,35 @@ impl DacState {
         dst.last_pi_loss = self.last_pi_loss;
     }
 
+    /// `min(Q₁, Q₂)(s, a)`, one per row of `s` (`[n, S+1]`) and `a` (`[n, act_dim]`);
+    /// `layer_norm` is the run's `dac.critic_layer_norm`.
+    pub fn q_min(
+        &self,
+        s: &[f32],
+        a: &[f32],
+        act_dim: usize,
+        layer_norm: bool,
+    ) -> Result<Vec<f32>, CoreError> {
+        let d0 = self.q[0].dims[0];
+        let n = a.len().checked_div(act_dim).unwrap_or(0);
+        let sd = d0.saturating_sub(act_dim);
+        if n == 0 || a.len() != n * act_dim || s.len() != n * sd {
+            return Err(CoreError::BatchShape {
+                field: "s/a",
+                got: s.len() + a.len(),
+                expected: n.max(1) * d0,
+                why: format!("the critics take {sd} state and {act_dim} action columns per row"),
+            });
+        }
+        let mut x = vec![0.0f32; n * d0];
+        concat_rows(&mut x, s, a, n, sd, act_dim);
+        let mut c = [QCache::default(), QCache::default()];
+        for (k, c) in c.iter_mut().enumerate() {
+            c.forward(&self.q[k], &x, n, layer_norm);
+        }
+        Ok(c[0].out.iter().zip(&c[1].out).map(|(a, b)| a.min(*b)).collect())
+    }
+
     /// The discriminator's logit `log D − log(1 − D)` at (s, a), one per row (the critics'
     /// reward is [`DacReward::of_logit`] of it).
     pub fn logit(&self, s: &[f32], a: &[f32], act_dim: usize) -> Vec<f32> {
@@ -1189,6 +1316,7 @@ impl DacState {
 
         // 3. Critics.
         let alpha = self.alpha();
+        work.sac.layer_norm = p.critic_layer_norm;
         let g_q = work.g_q.get_or_insert_with(|| {
             [
                 Mlp::zeros(self.q[0].dims, true),

@@ -234,6 +234,7 @@ impl DacCase {
             reward: crate::config::DacReward::Logit,
             disc_state_slope_weight: 0.0,
             disc_pu_prior: 0.0,
+            critic_layer_norm: false,
         };
         (hp, dp)
     }

@@ -370,3 +370,35 @@ pub fn col_sum_add<T: Real>(acc: &mut [T], m: &[T]) {
         }
     }
 }
+
+/// Layer normalization without gain or bias, row by row in place: `y = (z − mean z) · r`,
+/// `r = 1 / sqrt(var z + 1e-5)` over the `d` columns of each row; `r` per row into `rstd`.
+pub fn layer_norm_rows<T: Real>(z: &mut [T], d: usize, rstd: &mut [T]) {
+    let inv_d = T::lit(1.0 / d as f64);
+    for (row, r) in z.chunks_exact_mut(d).zip(rstd.iter_mut()) {
+        let mean = row.iter().fold(T::lit(0.0), |a, &x| a + x) * inv_d;
+        let var = row
+            .iter()
+            .fold(T::lit(0.0), |a, &x| a + (x - mean) * (x - mean))
+            * inv_d;
+        *r = T::lit(1.0) / (var + T::lit(LN_EPS)).sqrt();
+        for x in row.iter_mut() {
+            *x = (*x - mean) * *r;
+        }
+    }
+}
+
+/// Backward of [`layer_norm_rows`] in place: `dz = r (dy − mean dy − y · mean(dy ⊙ y))`.
+pub fn layer_norm_backward_rows<T: Real>(dy: &mut [T], y: &[T], d: usize, rstd: &[T]) {
+    let inv_d = T::lit(1.0 / d as f64);
+    for ((g, yr), &r) in dy.chunks_exact_mut(d).zip(y.chunks_exact(d)).zip(rstd) {
+        let m1 = g.iter().fold(T::lit(0.0), |a, &x| a + x) * inv_d;
+        let m2 = g.iter().zip(yr).fold(T::lit(0.0), |a, (&x, &v)| a + x * v) * inv_d;
+        for (x, &v) in g.iter_mut().zip(yr) {
+            *x = r * (*x - m1 - v * m2);
+        }
+    }
+}
+
+/// ε of [`layer_norm_rows`] (PyTorch's and Flax's default).
+pub const LN_EPS: f64 = 1e-5;

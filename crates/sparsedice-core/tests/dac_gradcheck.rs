@@ -215,6 +215,16 @@ fn discriminator_positive_unlabeled_loss() {
 
 #[test]
 fn critics_td_loss() {
+    critics_td_loss_with(false);
+}
+
+/// The critics with `dac.critic_layer_norm`: LN before each hidden ReLU, the targets too.
+#[test]
+fn critics_td_loss_with_layer_norm() {
+    critics_td_loss_with(true);
+}
+
+fn critics_td_loss_with(ln: bool) {
     let mut rng = Pcg64::seed_from_u64(12);
     let d0 = S + A;
     let q = [
@@ -231,7 +241,10 @@ fn critics_td_loss() {
     let eps = normal(&mut rng, B * A, 1.0);
     let alpha = 0.3;
     let mut grads = [Mlp::zeros(q[0].dims, true), Mlp::zeros(q[1].dims, true)];
-    let mut work = SacWork::default();
+    let mut work = SacWork {
+        layer_norm: ln,
+        ..Default::default()
+    };
     critic_loss_grad(
         &q, &tq, &pi, &s, &a, &s2, &r, &eps, 0.99, alpha, &mut work, &mut grads,
     );
@@ -252,17 +265,35 @@ fn critics_td_loss() {
                 &eps,
                 0.99,
                 alpha,
-                &mut SacWork::default(),
+                &mut SacWork {
+                    layer_norm: ln,
+                    ..Default::default()
+                },
                 &mut g,
             )
             .loss
         };
-        compare(&format!("critic {}", k + 1), &mut p, &grads[k].data, &mut f);
+        compare(
+            &format!("critic {} (layer norm {ln})", k + 1),
+            &mut p,
+            &grads[k].data,
+            &mut f,
+        );
     }
 }
 
 #[test]
 fn actor_loss_through_min_q_and_log_density_and_temperature() {
+    actor_loss_with(false);
+}
+
+/// ∂Q/∂a through layer-normalized critics (`dac.critic_layer_norm`).
+#[test]
+fn actor_loss_through_layer_normalized_critics() {
+    actor_loss_with(true);
+}
+
+fn actor_loss_with(ln: bool) {
     let mut rng = Pcg64::seed_from_u64(13);
     let d0 = S + A;
     let q = [
@@ -274,7 +305,10 @@ fn actor_loss_through_min_q_and_log_density_and_temperature() {
     let eps = normal(&mut rng, B * A, 1.0);
     let (alpha, target, orth) = (0.2, -(A as f64), 1e-2);
     let mut grad = Mlp::zeros(pi.net.dims, true);
-    let mut work = SacWork::default();
+    let mut work = SacWork {
+        layer_norm: ln,
+        ..Default::default()
+    };
     let l = actor_loss_grad(&pi, &q, &s, &eps, alpha, target, orth, &mut work, &mut grad);
     assert!(l.orth_reg > 0.0);
     let mut p = pi.net.data.clone();
@@ -290,12 +324,20 @@ fn actor_loss_through_min_q_and_log_density_and_temperature() {
             alpha,
             target,
             orth,
-            &mut SacWork::default(),
+            &mut SacWork {
+                layer_norm: ln,
+                ..Default::default()
+            },
             &mut g,
         )
         .loss
     };
-    compare("actor", &mut p, &grad.data, &mut f);
+    compare(
+        &format!("actor (layer norm {ln})"),
+        &mut p,
+        &grad.data,
+        &mut f,
+    );
 
     // The absorbing row carries no actor loss: changing its noise changes nothing.
     let mut eps2 = eps.clone();
@@ -309,7 +351,10 @@ fn actor_loss_through_min_q_and_log_density_and_temperature() {
         alpha,
         target,
         orth,
-        &mut SacWork::default(),
+        &mut SacWork {
+            layer_norm: ln,
+            ..Default::default()
+        },
         &mut g2,
     );
     assert_eq!(l.loss, l2.loss);
@@ -326,7 +371,10 @@ fn actor_loss_through_min_q_and_log_density_and_temperature() {
             p[0].exp(),
             target,
             orth,
-            &mut SacWork::default(),
+            &mut SacWork {
+                layer_norm: ln,
+                ..Default::default()
+            },
             &mut g,
         )
         .alpha_loss

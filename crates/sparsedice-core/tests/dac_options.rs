@@ -174,3 +174,56 @@ fn the_positive_unlabeled_loss_keeps_the_discriminator_less_sure() {
     );
     assert!(m[3] < 0.5 * m[0], "η = 0.9 vs the GAN loss: {m:?}");
 }
+
+/// `dac.critic_layer_norm`: each hidden row is normalized (mean 0, variance 1 before the
+/// ReLU), so Q stays within ‖w₂‖·√width + |b₂| however large the input; without it Q grows
+/// with the input.
+#[test]
+fn layer_normalized_critics_are_bounded_in_the_input() {
+    use sparsedice_core::Learner;
+    let hp = HyperParams {
+        dac: Some(DacParams {
+            critic_layer_norm: true,
+            disc_hidden: 6,
+            ..Default::default()
+        }),
+        ..hp()
+    };
+    let mut l = learner(Algo::Dac, &hp, 3);
+    for k in 0..20 {
+        l.update(&Data::new(k % 5).batch()).expect("update");
+    }
+    let dac: &sparsedice_core::DacState = Learner::dac(&l).expect("dac state");
+    let (sd, ad) = (S, A); // the state's last column is the absorbing indicator
+    let q = &dac.q[0];
+    let [_, _, h, _] = q.dims;
+    let w2: f64 = q
+        .w(2)
+        .iter()
+        .map(|&w| f64::from(w).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let bound = w2 * (h as f64).sqrt() + f64::from(q.b(2)[0]).abs();
+    let mut s = vec![0.0f32; sd];
+    let a = vec![0.5f32; ad];
+    let (mut with, mut without) = (Vec::new(), Vec::new());
+    for scale in [1.0f32, 1e3, 1e6] {
+        for (j, x) in s.iter_mut().enumerate().take(sd - 1) {
+            *x = scale * (j as f32 - 1.5);
+        }
+        with.push(dac.q_min(&s, &a, ad, true).unwrap()[0]);
+        without.push(dac.q_min(&s, &a, ad, false).unwrap()[0]);
+    }
+    for &q in &with {
+        assert!(
+            f64::from(q).abs() <= bound * 1.0001,
+            "Q {q} vs bound {bound}"
+        );
+    }
+    assert!(
+        without[2].abs() > 100.0 * without[0].abs().max(1e-3),
+        "without LN, Q grows with the input: {without:?}"
+    );
+    // A row of the wrong width is refused, not read past.
+    assert!(dac.q_min(&s[..sd - 1], &a, ad, true).is_err());
+}

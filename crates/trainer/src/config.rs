@@ -68,6 +68,9 @@ pub struct Config {
     pub sampler: Sampler,
     /// Observation statistics from the kept examples (`kept`) or the dense trajectories (`dense`).
     pub normalize_with: NormStats,
+    /// Standard deviations below this count as this in the observation statistics (scale
+    /// ≤ 1 / (floor + 1e-3)); 0 = the reference's 1 / (std + 1e-3) everywhere.
+    pub normalize_std_floor: f64,
     /// Total environment steps (for `bc`: loop iterations, no env interaction).
     #[serde(deserialize_with = "count::u64")]
     pub max_env_steps: u64,
@@ -128,6 +131,7 @@ impl Default for Config {
             num_trajectories: 10,
             sampler: Sampler::Dense,
             normalize_with: NormStats::Kept,
+            normalize_std_floor: 0.0,
             max_env_steps: 100_000,
             updates_per_step: 5,
             random_steps: 2000,
@@ -258,6 +262,12 @@ impl Config {
         }
         if self.eval_interval == 0 {
             return bad("eval_interval", "must be at least 1".into());
+        }
+        if !(self.normalize_std_floor.is_finite() && self.normalize_std_floor >= 0.0) {
+            return bad(
+                "normalize_std_floor",
+                format!("must be finite and ≥ 0, got {}", self.normalize_std_floor),
+            );
         }
         if !self.policy_interval.is_multiple_of(self.eval_interval) {
             return bad(
@@ -467,6 +477,7 @@ mod tests {
                 "algo: dac\nlearner: {dac: {disc_state_slope_weight: -1}}",
                 "dac.disc_state_slope_weight",
             ),
+            ("normalize_std_floor: -0.5", "normalize_std_floor"),
             (
                 "algo: dac\nlearner: {dac: {disc_pu_prior: 1.0}}",
                 "dac.disc_pu_prior",

@@ -208,10 +208,11 @@ pub fn load(cfg: &Config, env: &dyn envs::Env) -> Result<ExpertData> {
         set,
         ..
     } = select(cfg, env)?;
-    let normalizer = match cfg.normalize_with {
+    let mut normalizer = match cfg.normalize_with {
         NormStats::Kept => set.normalizer()?,
         NormStats::Dense => Normalizer::from_trajectories(&chosen)?,
     };
+    normalizer.floor_std(cfg.normalize_std_floor);
     let arrays = set.to_training(&normalizer)?;
     Ok(ExpertData {
         path,
