@@ -38,4 +38,8 @@ learner:
     learn_alpha: true
     target_entropy: null   # -|A|
     actor_update_freq: 1
+    # The reference critics. `critic_layer_norm: true` keeps them from diverging where the
+    # reference DAC fails (Hopper at Periodic(100): 96% on the two failing seeds; see
+    # docs/RESULTS.md, "Where DAC fails, its critics diverge first").
+    critic_layer_norm: false
 env_options: {ant_contact_forces: true}   # the 111-dim ValueDICE Ant-v2 layout
