@@ -479,9 +479,10 @@ impl<T: Real> QCache<T> {
         q.output(&self.h2, n, &mut self.out);
     }
 
-    /// `dx = ∂(Σ dout·Q)/∂x` (no parameter gradients), `[n, d0]`.
-    fn input_grad(&mut self, q: &Mlp<T>, n: usize, layer_norm: bool, dx: &mut [T]) {
-        let [d0, d1, d2, _] = q.dims;
+    /// From `dout`, the gradients at both hidden pre-activations into `dz2` and `dz1`
+    /// (through the ReLUs, and the LNs with `layer_norm`).
+    fn hidden_backward(&mut self, q: &Mlp<T>, n: usize, layer_norm: bool) {
+        let [_, d1, d2, _] = q.dims;
         let w2 = q.w(2);
         for i in 0..n {
             for j in 0..d2 {
@@ -502,6 +503,12 @@ impl<T: Real> QCache<T> {
         if layer_norm {
             layer_norm_backward_rows(&mut self.dz1, &self.y1, d1, &self.r1);
         }
+    }
+
+    /// `dx = ∂(Σ dout·Q)/∂x` (no parameter gradients), `[n, d0]`.
+    fn input_grad(&mut self, q: &Mlp<T>, n: usize, layer_norm: bool, dx: &mut [T]) {
+        let [d0, d1, _, _] = q.dims;
+        self.hidden_backward(q, n, layer_norm);
         gemm(
             &mut dx[..n * d0],
             linalg::n(&self.dz1, n, d1),
@@ -511,6 +518,7 @@ impl<T: Real> QCache<T> {
     }
 
     /// Parameter gradients of `Σ dout·Q` into `grad` (added), after [`QCache::forward`].
+    /// Without LN this is [`mlp_backward`] itself (the reference critics' exact arithmetic).
     fn param_grad(&mut self, q: &Mlp<T>, n: usize, layer_norm: bool, x: &[T], grad: &mut Mlp<T>) {
         if !layer_norm {
             let c = self;
@@ -531,14 +539,7 @@ impl<T: Real> QCache<T> {
         if q.out_bias {
             grad.b_mut(2)[0] += self.dout[..n].iter().fold(T::lit(0.0), |a, &x| a + x);
         }
-        let w2 = q.w(2);
-        for i in 0..n {
-            for j in 0..d2 {
-                self.dz2[i * d2 + j] = self.dout[i] * w2[j];
-            }
-        }
-        relu_mask(&mut self.dz2, &self.h2);
-        layer_norm_backward_rows(&mut self.dz2, &self.y2, d2, &self.r2);
+        self.hidden_backward(q, n, true);
         col_sum_add(grad.b_mut(1), &self.dz2[..n * d2]);
         gemm(
             grad.w_mut(1),
@@ -546,14 +547,6 @@ impl<T: Real> QCache<T> {
             linalg::n(&self.dz2, n, d2),
             true,
         );
-        gemm(
-            &mut self.dz1,
-            linalg::n(&self.dz2, n, d2),
-            linalg::t(q.w(1), d1, d2),
-            false,
-        );
-        relu_mask(&mut self.dz1, &self.h1);
-        layer_norm_backward_rows(&mut self.dz1, &self.y1, d1, &self.r1);
         col_sum_add(grad.b_mut(0), &self.dz1[..n * d1]);
         gemm(
             grad.w_mut(0),
