@@ -133,9 +133,12 @@ fn resume_matches(algo: &str) {
     let losses = |d: &Path| std::fs::read_to_string(d.join("losses.csv")).unwrap();
     // The last row fills exactly this algorithm's terms (the SparseDice defaults: 4, 5, 6).
     let text = losses(&whole);
-    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let mut csv = csv::Reader::from_reader(text.as_bytes());
+    let head = csv.headers().unwrap().clone();
+    let header: Vec<&str> = head.iter().collect();
     assert_eq!(header, trainer::metrics::LOSS_COLUMNS);
-    let last: Vec<&str> = text.lines().last().unwrap().split(',').collect();
+    let row = csv.records().last().unwrap().unwrap();
+    let last: Vec<&str> = row.iter().collect();
     let filled: Vec<&str> = header[2..]
         .iter()
         .zip(&last[2..])

@@ -3,6 +3,7 @@
 
 #[cfg(feature = "gen-bindings")]
 pub mod bindings;
+pub mod csvread;
 pub mod fetch;
 pub mod figures;
 pub mod plot;

@@ -4,6 +4,7 @@
 //! Each series is `LABEL=DIR[,DIR…]`; several directories (seeds) are drawn as their mean with
 //! a min–max band over the x values they share.
 
+use crate::csvread::CsvFile;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -32,34 +33,11 @@ pub struct Series {
 
 /// `(x, eval_return_mean)` rows of one metrics file.
 pub fn read_curve(metrics: &Path, x: &str) -> Result<Vec<(f64, f64)>, PlotError> {
-    let text = std::fs::read_to_string(metrics).map_err(|source| PlotError::Io {
-        path: metrics.to_path_buf(),
-        source,
-    })?;
-    let bad = |message: String| PlotError::Csv {
-        path: metrics.to_path_buf(),
-        message,
-    };
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| *h == name)
-            .ok_or_else(|| bad(format!("no `{name}` column (header: {})", header.join(","))))
-    };
-    let (cx, cy) = (col(x)?, col("eval_return_mean")?);
-    let mut out = Vec::new();
-    for (i, line) in lines.enumerate() {
-        let f: Vec<&str> = line.split(',').collect();
-        let num = |c: usize| -> Result<f64, PlotError> {
-            let s = f.get(c).copied().unwrap_or_default();
-            s.parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| bad(format!("row {}: column {} is `{s}`", i + 1, header[c])))
-        };
-        out.push((num(cx)?, num(cy)?));
+    let t = CsvFile::read(metrics)?;
+    let (cx, cy) = (t.column(x)?, t.column("eval_return_mean")?);
+    let mut out = Vec::with_capacity(t.rows.len());
+    for i in 0..t.rows.len() {
+        out.push((t.finite(i, cx)?, t.finite(i, cy)?));
     }
     // Rows before training share x = 0 (bc: the first rows); keep the last of equal x.
     out.dedup_by(|later, earlier| {

@@ -5,6 +5,7 @@
 //! evaluation of any seed in the second half of the runs (does a seed collapse late?), and the
 //! mean wall time.
 
+use crate::csvread::CsvFile;
 use crate::plot::{PlotError, combine, read_curve};
 use std::fmt::Write as _;
 use std::path::Path;
@@ -54,21 +55,14 @@ impl Row {
 
 fn wall_minutes(metrics: &Path) -> Result<f64, PlotError> {
     let curve = read_curve(metrics, "env_step")?;
-    let text = std::fs::read_to_string(metrics).map_err(|source| PlotError::Io {
-        path: metrics.to_path_buf(),
-        source,
-    })?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    let col = header.iter().position(|h| *h == "wall_s");
-    let last = lines.last().unwrap_or_default();
-    let wall = col
-        .and_then(|c| last.split(',').nth(c))
-        .and_then(|v| v.parse::<f64>().ok())
-        .ok_or_else(|| PlotError::Csv {
-            path: metrics.to_path_buf(),
-            message: format!("no wall_s in the last row ({} rows)", curve.len()),
-        })?;
+    let t = CsvFile::read(metrics)?;
+    let last = t.rows.len().saturating_sub(1);
+    let wall = t
+        .header
+        .iter()
+        .position(|h| h == "wall_s")
+        .and_then(|c| t.field(last, c).parse::<f64>().ok())
+        .ok_or_else(|| t.error(format!("no wall_s in the last row ({} rows)", curve.len())))?;
     Ok(wall / 60.0)
 }
 

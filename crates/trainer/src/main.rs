@@ -722,18 +722,41 @@ fn main() -> ExitCode {
     let code = match result {
         Ok(c) => c,
         Err(e) => {
-            let msg = e.to_string();
-            eprintln!("error: {msg}");
-            let mut src = std::error::Error::source(&e);
-            while let Some(s) = src {
-                let text = s.to_string();
-                if !msg.contains(&text) {
-                    eprintln!("  caused by: {text}");
-                }
-                src = s.source();
-            }
-            e.exit_code()
+            let code = e.exit_code();
+            eprint!("{}", report(&anyhow::Error::from(e)));
+            code
         }
     };
     ExitCode::from(code as u8)
+}
+
+/// `error: …` and then each cause of `e` that its message does not already quote (most
+/// `TrainError`s spell their source out: `{path}: {source}`), one line each.
+fn report(e: &anyhow::Error) -> String {
+    let msg = e.to_string();
+    let mut out = format!("error: {msg}\n");
+    for cause in e.chain().skip(1) {
+        let text = cause.to_string();
+        if !msg.contains(&text) {
+            out += &format!("  caused by: {text}\n");
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn report_leaves_out_causes_the_message_quotes() {
+        let io = || std::io::Error::other("disk on fire");
+        let e = anyhow::Error::from(TrainError::io("runs/a/metrics.csv", io()));
+        assert_eq!(report(&e), "error: runs/a/metrics.csv: disk on fire\n");
+        let e = anyhow::Error::from(io()).context("writing the checkpoint");
+        assert_eq!(
+            report(&e),
+            "error: writing the checkpoint\n  caused by: disk on fire\n"
+        );
+    }
 }

@@ -114,40 +114,69 @@ fn opt(v: Option<f64>) -> String {
 }
 
 impl Row {
-    pub fn to_csv(&self) -> String {
+    /// This row's fields of `metrics.csv`, formatted as the file has them (`COLUMNS` order).
+    pub fn fields(&self) -> Vec<String> {
         let e = &self.eval;
-        format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{:.3}\n",
-            self.env_step,
-            self.update,
-            self.episodes,
+        vec![
+            self.env_step.to_string(),
+            self.update.to_string(),
+            self.episodes.to_string(),
             opt(self.train_return_mean),
-            e.return_mean,
-            e.return_std,
-            e.return_min,
-            e.return_max,
-            e.length_mean,
+            e.return_mean.to_string(),
+            e.return_std.to_string(),
+            e.return_min.to_string(),
+            e.return_max.to_string(),
+            e.length_mean.to_string(),
             opt(self.nu_loss),
             opt(self.pi_loss),
-            self.env_warnings,
-            self.updates_per_s,
-            self.wall_s
-        )
+            self.env_warnings.to_string(),
+            format!("{:.1}", self.updates_per_s),
+            format!("{:.3}", self.wall_s),
+        ]
     }
 
-    /// This row's line of `losses.csv`.
-    pub fn losses_csv(&self) -> String {
-        let mut line = format!("{},{}", self.env_step, self.update);
+    /// This row's fields of `losses.csv` (`LOSS_COLUMNS` order; empty: not computed).
+    pub fn loss_fields(&self) -> Vec<String> {
+        let mut fields = Vec::with_capacity(LOSS_COLUMNS.len());
+        fields.push(self.env_step.to_string());
+        fields.push(self.update.to_string());
         for k in 0..LOSS_COLUMNS.len() - 2 {
-            line.push(',');
-            line.push_str(&opt(self.losses.get(k).copied().flatten()));
+            fields.push(opt(self.losses.get(k).copied().flatten()));
         }
-        line.push('\n');
-        line
+        fields
+    }
+
+    /// This row's line of `metrics.csv`: the bytes [`MetricsWriter::write`] appends.
+    pub fn to_csv(&self) -> String {
+        joined(&self.fields())
+    }
+
+    /// This row's line of `losses.csv`: the bytes [`MetricsWriter::write_losses`] appends.
+    pub fn losses_csv(&self) -> String {
+        joined(&self.loss_fields())
     }
 }
 
-/// Appends lines under a fixed header; knows its byte length so a checkpoint can record it and a resume can cut
+/// The fields joined by commas, ending in `\n`: what [`csv_line`] writes for fields that need
+/// no quotes (a unit test pins the two to each other on numbers and the column names).
+fn joined(fields: &[String]) -> String {
+    let mut line = fields.join(",");
+    line.push('\n');
+    line
+}
+
+/// `fields` as one CSV line ending in `\n`. A field is quoted only if it holds a comma, a quote
+/// or a line break, which no number and no column name does: the line is the fields joined by
+/// commas.
+fn csv_line<T: AsRef<[u8]>>(fields: impl IntoIterator<Item = T>) -> csv::Result<Vec<u8>> {
+    let mut w = csv::WriterBuilder::new()
+        .terminator(csv::Terminator::Any(b'\n'))
+        .from_writer(Vec::new());
+    w.write_record(fields)?;
+    w.into_inner().map_err(|e| e.into_error().into())
+}
+
+/// Appends CSV lines under a fixed header; knows its byte length so a checkpoint can record it and a resume can cut
 /// the file back to it.
 pub struct MetricsWriter {
     path: PathBuf,
@@ -188,8 +217,8 @@ impl MetricsWriter {
             }
             None => {
                 file.set_len(0).map_err(io)?;
-                let header = format!("{}\n", columns.join(","));
-                file.write_all(header.as_bytes()).map_err(io)?;
+                let header = csv_line(columns).map_err(|e| io(e.into()))?;
+                file.write_all(&header).map_err(io)?;
                 header.len() as u64
             }
         };
@@ -201,15 +230,32 @@ impl MetricsWriter {
         })
     }
 
+    /// Append `row` to `metrics.csv`.
     pub fn write(&mut self, row: &Row) -> Result<()> {
-        self.write_line(&row.to_csv())
+        self.write_record(&row.fields())
+    }
+
+    /// Append `row` to `losses.csv`.
+    pub fn write_losses(&mut self, row: &Row) -> Result<()> {
+        self.write_record(&row.loss_fields())
+    }
+
+    /// Append one record of fields (the header's columns, in order).
+    pub fn write_record(&mut self, fields: &[String]) -> Result<()> {
+        let line = csv_line(fields).map_err(|e| TrainError::io(&self.path, e.into()))?;
+        self.write_bytes(&line)
+    }
+
+    /// Append one line as it is (it ends in `\n`).
+    pub fn write_line(&mut self, line: &str) -> Result<()> {
+        self.write_bytes(line.as_bytes())
     }
 
     /// Append one line. A failed or torn append (a crash, a full disk) leaves bytes past the
     /// last checkpoint's recorded length, which a resume cuts off.
-    pub fn write_line(&mut self, line: &str) -> Result<()> {
+    fn write_bytes(&mut self, line: &[u8]) -> Result<()> {
         let io = |e| TrainError::io(&self.path, e);
-        let (a, b) = line.as_bytes().split_at(line.len() / 2);
+        let (a, b) = line.split_at(line.len() / 2);
         self.file.write_all(a).map_err(io)?;
         failpoint::hit("append.partial", &self.path).map_err(io)?;
         self.file.write_all(b).map_err(io)?;
@@ -227,25 +273,28 @@ impl MetricsWriter {
     }
 }
 
-/// Parse a metrics file into (header, rows of fields); for tests and tools.
+/// Parse a metrics file into (header, rows of fields); for tests and tools. A row may have
+/// fewer fields than the header (a line being appended while this reads).
 pub fn read(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
     let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
-    Ok(parse(&text))
+    parse(&text, path)
 }
 
-/// [`read`] of a metrics file's text.
-pub fn parse(text: &str) -> (Vec<String>, Vec<Vec<String>>) {
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .unwrap_or_default()
-        .split(',')
-        .map(String::from)
-        .collect();
-    let rows = lines
-        .map(|l| l.split(',').map(String::from).collect())
-        .collect();
-    (header, rows)
+/// [`read`] of a metrics file's text; `path` names the file in errors.
+pub fn parse(text: &str, path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
+    let bad = |e: csv::Error| TrainError::RunDir {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let mut records = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(text.as_bytes())
+        .into_records()
+        .map(|r| r.map(|r| r.iter().map(String::from).collect()).map_err(bad));
+    let header = records.next().transpose()?.unwrap_or_default();
+    let rows = records.collect::<Result<_>>()?;
+    Ok((header, rows))
 }
 
 #[cfg(test)]
@@ -280,6 +329,124 @@ mod tests {
         names.dedup();
         cols.sort_unstable();
         assert_eq!(names, cols);
+    }
+
+    /// The lines as they were formatted by hand before the `csv` crate wrote them.
+    fn legacy_lines(r: &Row) -> (String, String) {
+        let e = &r.eval;
+        let metrics = format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{:.3}\n",
+            r.env_step,
+            r.update,
+            r.episodes,
+            opt(r.train_return_mean),
+            e.return_mean,
+            e.return_std,
+            e.return_min,
+            e.return_max,
+            e.length_mean,
+            opt(r.nu_loss),
+            opt(r.pi_loss),
+            r.env_warnings,
+            r.updates_per_s,
+            r.wall_s
+        );
+        let mut losses = format!("{},{}", r.env_step, r.update);
+        for k in 0..LOSS_COLUMNS.len() - 2 {
+            losses.push(',');
+            losses.push_str(&opt(r.losses.get(k).copied().flatten()));
+        }
+        losses.push('\n');
+        (metrics, losses)
+    }
+
+    fn sample_rows() -> Vec<Row> {
+        let odd = [
+            0.0,
+            -0.0,
+            0.1 + 0.2,
+            -3219.123456789,
+            1e300,
+            1e-300,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let mut rows = vec![Row::default()];
+        for (i, &x) in odd.iter().enumerate() {
+            let y = odd[(i + 3) % odd.len()];
+            rows.push(Row {
+                env_step: u64::MAX - i as u64,
+                update: i as u64 * 1000,
+                episodes: i as u64,
+                train_return_mean: (i % 2 == 0).then_some(x),
+                eval: EvalSummary {
+                    return_mean: x,
+                    return_std: y,
+                    return_min: -x,
+                    return_max: x * 2.0,
+                    length_mean: y / 3.0,
+                },
+                nu_loss: (i % 3 != 0).then_some(y),
+                pi_loss: Some(-y),
+                env_warnings: i as u64,
+                updates_per_s: x,
+                wall_s: y,
+                losses: (0..LOSS_COLUMNS.len() - 2 + i % 2)
+                    .map(|k| ((k + i) % 4 != 0).then_some(odd[(k + i) % odd.len()]))
+                    .collect(),
+            });
+        }
+        rows
+    }
+
+    #[test]
+    fn csv_writes_the_hand_formatted_bytes() {
+        for cols in [&COLUMNS[..], &LOSS_COLUMNS[..]] {
+            assert_eq!(csv_line(cols).unwrap(), (cols.join(",") + "\n").as_bytes());
+        }
+        for r in sample_rows() {
+            let (metrics, losses) = legacy_lines(&r);
+            assert_eq!(csv_line(r.fields()).unwrap(), metrics.as_bytes());
+            assert_eq!(csv_line(r.loss_fields()).unwrap(), losses.as_bytes());
+            assert_eq!((r.to_csv(), r.losses_csv()), (metrics, losses));
+        }
+        // And the files, header included.
+        let dir = std::env::temp_dir().join(format!("metrics-bytes-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (pm, pl) = (dir.join("metrics.csv"), dir.join("losses.csv"));
+        let mut m = MetricsWriter::open(&pm, None).unwrap();
+        let mut l = MetricsWriter::open_with(&pl, &LOSS_COLUMNS, None).unwrap();
+        let (mut want_m, mut want_l) = (COLUMNS.join(",") + "\n", LOSS_COLUMNS.join(",") + "\n");
+        for r in sample_rows() {
+            m.write(&r).unwrap();
+            l.write_losses(&r).unwrap();
+            let (a, b) = legacy_lines(&r);
+            want_m += &a;
+            want_l += &b;
+        }
+        assert_eq!(m.sync().unwrap(), want_m.len() as u64);
+        assert_eq!(l.sync().unwrap(), want_l.len() as u64);
+        assert_eq!(std::fs::read_to_string(&pm).unwrap(), want_m);
+        assert_eq!(std::fs::read_to_string(&pl).unwrap(), want_l);
+        // What it wrote reads back field for field.
+        let (h, rows) = read(&pm).unwrap();
+        assert_eq!(h, COLUMNS);
+        let fields: Vec<Vec<String>> = sample_rows().iter().map(Row::fields).collect();
+        assert_eq!(rows, fields);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn parse_takes_short_rows_and_crlf() {
+        let p = Path::new("m.csv");
+        let (h, rows) = parse("a,b,c\r\n1,,3\r\n4,5", p).unwrap();
+        assert_eq!(h, ["a", "b", "c"]);
+        assert_eq!(rows, [vec!["1", "", "3"], vec!["4", "5"]]);
+        let (h, rows) = parse("", p).unwrap();
+        assert!(h.is_empty() && rows.is_empty());
     }
 
     #[test]

@@ -53,7 +53,7 @@ pub fn summarize_text(
     last: usize,
 ) -> Result<RunSummary> {
     let path = run_dir.join("metrics.csv");
-    let (header, rows) = metrics::parse(metrics_csv);
+    let (header, rows) = metrics::parse(metrics_csv, &path)?;
     let col = |name| column(&header, name, &path);
     let (step, upd, mean, std) = (
         col("env_step")?,
