@@ -8,7 +8,8 @@
 //! Entry point: [`Learner`]. The exact math is in `valuedice.rs`, `sparsedice.rs`, `bc.rs`,
 //! `dac.rs`, and the stacked passes in `shard.rs`. Those modules are internal: the feature
 //! `oracle` makes them public for the gradient checks and the reference cases, and `bench`
-//! builds the probe and benchmark binaries.
+//! builds the probe and benchmark binaries. `spec` (feature `oracle`) is the plain, unfused
+//! f64 spec of every loss and gradient that the engine is tested against (`tests/spec.rs`).
 
 // Index loops over rows/columns read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
@@ -42,6 +43,8 @@ pub mod case;
 pub mod dac_case;
 #[cfg(feature = "oracle")]
 pub mod npz;
+#[cfg(feature = "oracle")]
+pub mod spec;
 
 pub use actor::Actor;
 pub use config::{
