@@ -1,5 +1,5 @@
-//! The executable spec of the ValueDICE and SparseDice updates: every loss term and its
-//! parameter gradients for ν and π, in plain f64, one small network call per block of rows and
+//! The executable spec of the ValueDICE and SparseDice updates (every loss term and its
+//! parameter gradients for ν and π) and of DAC's losses (§8), in plain f64, one small network call per block of rows and
 //! a per-layer backward, no stacking, sharding or fusion (feature `oracle`).
 //!
 //! This is what the fused engine (`engine.rs`, `shard.rs`) is tested against
@@ -742,6 +742,384 @@ fn orthogonal_regulariser(net: &Mlp<f64>) -> (f64, Mlp<f64>) {
                         .sum::<f64>();
             }
         }
+    }
+    (value, grad)
+}
+
+// =======================================================================================
+// §8. DAC (`dac.rs`'s header; google-research `value_dice` `gail.py`, `twin_sac.py`): the
+// discriminator's GAN loss and gradient penalty, the twin critics' TD loss, the actor's and
+// the temperature's losses, and the actor's optional expert-imitation term. Plain per-row
+// passes as above; critics without layer norm.
+// =======================================================================================
+
+/// `log(1 + eˣ)`, written stably: `max(x, 0) + log(1 + e^{−|x|})`.
+fn softplus(x: f64) -> f64 {
+    x.max(0.0) + (-x.abs()).exp().ln_1p()
+}
+
+/// `log π(a|s)` of one sampled actor row: `Σ_j [−½ε_j² − log σ_j − ½ log 2π −
+/// log(1 − tanh² u_j)]`, `u = μ + σ ε`, with `log(1 − tanh² u) = 2(log 2 − u − softplus(−2u))`.
+fn log_prob(row: &ActorRow) -> f64 {
+    let act = row.a.len();
+    (0..act)
+        .map(|j| {
+            let (e, ls) = (row.eps[j], row.log_std[j]);
+            let u = row.mlp.out[j] + ls.exp() * e;
+            let log1m_tanh2 = 2.0 * (std::f64::consts::LN_2 - u - softplus(-2.0 * u));
+            -0.5 * e * e - ls - 0.5 * (2.0 * std::f64::consts::PI).ln() - log1m_tanh2
+        })
+        .sum()
+}
+
+/// The absorbing-state mask `m_i = [s_i's last column (the flag) is 0]`.
+fn not_absorbing(s: &[f64], obs: usize) -> Vec<f64> {
+    s.chunks_exact(obs)
+        .map(|r| if r[obs - 1] == 0.0 { 1.0 } else { 0.0 })
+        .collect()
+}
+
+/// The reference's guard on the mask sum (`float32` machine epsilon).
+const MASK_EPS: f64 = f32::EPSILON as f64;
+
+/// One row of the tanh discriminator: `h1 = tanh(x W0 + b0)`, `h2 = tanh(h1 W1 + b1)`,
+/// `D = h2 W2 + b2` (the logit).
+#[derive(Clone, Debug)]
+struct TanhRow {
+    x: Vec<f64>,
+    h1: Vec<f64>,
+    h2: Vec<f64>,
+    logit: f64,
+}
+
+fn tanh_forward(d: &Mlp<f64>, x: &[f64]) -> TanhRow {
+    let [_, d1, d2, _] = d.dims;
+    let h1: Vec<f64> = dense(x, d.w(0), d.b(0), d1)
+        .iter()
+        .map(|z| z.tanh())
+        .collect();
+    let h2: Vec<f64> = dense(&h1, d.w(1), d.b(1), d2)
+        .iter()
+        .map(|z| z.tanh())
+        .collect();
+    let logit = dense(&h2, d.w(2), d.b(2), 1)[0];
+    TanhRow {
+        x: x.to_vec(),
+        h1,
+        h2,
+        logit,
+    }
+}
+
+/// Backward of one discriminator row from `∂D` plus extra gradients `∂h1`, `∂h2` on the
+/// hidden activations (the penalty's; zeros otherwise): `∂z = ∂h ⊙ (1 − h²)` per layer.
+fn tanh_backward(
+    d: &Mlp<f64>,
+    row: &TanhRow,
+    dlogit: f64,
+    dh1_extra: &[f64],
+    dh2_extra: &[f64],
+    grad: &mut Mlp<f64>,
+) {
+    let dh2 = dense_backward(d, grad, 2, &row.h2, &[dlogit]);
+    let dz2: Vec<f64> = (0..dh2.len())
+        .map(|j| (dh2[j] + dh2_extra[j]) * (1.0 - row.h2[j] * row.h2[j]))
+        .collect();
+    let dh1 = dense_backward(d, grad, 1, &row.h1, &dz2);
+    let dz1: Vec<f64> = (0..dh1.len())
+        .map(|k| (dh1[k] + dh1_extra[k]) * (1.0 - row.h1[k] * row.h1[k]))
+        .collect();
+    dense_backward(d, grad, 0, &row.x, &dz1);
+}
+
+/// The discriminator step's losses and gradients.
+#[derive(Clone, Debug)]
+pub struct DacDisc {
+    /// `mean softplus(−D(x*)) + mean softplus(D(x))` (expert label 1, policy label 0).
+    pub gan: f64,
+    /// `mean (‖∇ₓD(x̂)‖ − 1)²` (unweighted).
+    pub gp: f64,
+    pub expert_logit: f64,
+    pub policy_logit: f64,
+    pub grad_gan: Mlp<f64>,
+    pub grad_gp: Mlp<f64>,
+    /// `∂(gan + gp_weight·gp)/∂θ_D`.
+    pub grad: Mlp<f64>,
+}
+
+/// DAC step 1: `L_D = mean softplus(−D(x*)) + mean softplus(D(x)) + λ mean (‖∇ₓD(x̂)‖ − 1)²`,
+/// `x̂ = u x + (1 − u) x*` per row (`x` the policy's rows `[n, S+A]`, `x*` the expert's).
+///
+/// The penalty's input gradient per row: `δ2 = w2 ⊙ (1 − h2²)`, `t = W1 δ2`,
+/// `δ1 = t ⊙ (1 − h1²)`, `g = W0 δ1`; its reverse pass with `∂g = (2/n)(‖g‖ − 1) g / ‖g‖`:
+/// `∂W0 += ∂g δ1ᵀ`, `∂δ1 = W0ᵀ ∂g`; `∂t = ∂δ1 ⊙ (1 − h1²)`, `∂h1 = −2 h1 ⊙ ∂δ1 ⊙ t`;
+/// `∂W1 += ∂t δ2ᵀ`, `∂δ2 = W1ᵀ ∂t`; `∂w2 += ∂δ2 ⊙ (1 − h2²)`, `∂h2 = −2 h2 ⊙ ∂δ2 ⊙ w2`;
+/// then `∂h1`, `∂h2` go back through the forward pass (tanh′ depends on the parameters,
+/// unlike a ReLU mask).
+pub fn dac_discriminator(
+    d: &Mlp<f64>,
+    expert_x: &[f64],
+    policy_x: &[f64],
+    u: &[f64],
+    gp_weight: f64,
+) -> DacDisc {
+    let [dim, h1, h2, _] = d.dims;
+    let n = u.len();
+    let nf = n as f64;
+    let (w0, w1, w2) = (d.w(0), d.w(1), d.w(2));
+    let (zero1, zero2) = (vec![0.0; h1], vec![0.0; h2]);
+    let mut grad_gan = Mlp::zeros(d.dims, d.out_bias);
+    let (mut gan, mut expert_logit, mut policy_logit) = (0.0, 0.0, 0.0);
+    // GAN loss: ∂/∂D(x*) = (σ(D) − 1)/n, ∂/∂D(x) = σ(D)/n.
+    for i in 0..n {
+        let e = tanh_forward(d, &expert_x[i * dim..(i + 1) * dim]);
+        let p = tanh_forward(d, &policy_x[i * dim..(i + 1) * dim]);
+        gan += (softplus(-e.logit) + softplus(p.logit)) / nf;
+        expert_logit += e.logit / nf;
+        policy_logit += p.logit / nf;
+        tanh_backward(
+            d,
+            &e,
+            (sigmoid(e.logit) - 1.0) / nf,
+            &zero1,
+            &zero2,
+            &mut grad_gan,
+        );
+        tanh_backward(d, &p, sigmoid(p.logit) / nf, &zero1, &zero2, &mut grad_gan);
+    }
+    // Gradient penalty at the interpolates.
+    let mut grad_gp = Mlp::zeros(d.dims, d.out_bias);
+    let mut gp = 0.0;
+    for i in 0..n {
+        let xh: Vec<f64> = (0..dim)
+            .map(|k| u[i] * policy_x[i * dim + k] + (1.0 - u[i]) * expert_x[i * dim + k])
+            .collect();
+        let row = tanh_forward(d, &xh);
+        let s1: Vec<f64> = row.h1.iter().map(|h| 1.0 - h * h).collect();
+        let s2: Vec<f64> = row.h2.iter().map(|h| 1.0 - h * h).collect();
+        let delta2: Vec<f64> = (0..h2).map(|l| w2[l] * s2[l]).collect();
+        let t: Vec<f64> = (0..h1)
+            .map(|k| (0..h2).map(|l| w1[k * h2 + l] * delta2[l]).sum())
+            .collect();
+        let delta1: Vec<f64> = (0..h1).map(|k| t[k] * s1[k]).collect();
+        let g: Vec<f64> = (0..dim)
+            .map(|j| (0..h1).map(|k| w0[j * h1 + k] * delta1[k]).sum())
+            .collect();
+        let norm = g.iter().map(|x| x * x).sum::<f64>().sqrt();
+        gp += (norm - 1.0).powi(2) / nf;
+        if norm == 0.0 {
+            continue;
+        }
+        let dg: Vec<f64> = g
+            .iter()
+            .map(|&x| 2.0 / nf * (norm - 1.0) / norm * x)
+            .collect();
+        let gw0 = grad_gp.w_mut(0);
+        for j in 0..dim {
+            for k in 0..h1 {
+                gw0[j * h1 + k] += dg[j] * delta1[k];
+            }
+        }
+        let d_delta1: Vec<f64> = (0..h1)
+            .map(|k| (0..dim).map(|j| w0[j * h1 + k] * dg[j]).sum())
+            .collect();
+        let dt: Vec<f64> = (0..h1).map(|k| d_delta1[k] * s1[k]).collect();
+        let dh1: Vec<f64> = (0..h1)
+            .map(|k| -2.0 * row.h1[k] * d_delta1[k] * t[k])
+            .collect();
+        let gw1 = grad_gp.w_mut(1);
+        for k in 0..h1 {
+            for l in 0..h2 {
+                gw1[k * h2 + l] += dt[k] * delta2[l];
+            }
+        }
+        let d_delta2: Vec<f64> = (0..h2)
+            .map(|l| (0..h1).map(|k| w1[k * h2 + l] * dt[k]).sum())
+            .collect();
+        let gw2 = grad_gp.w_mut(2);
+        for l in 0..h2 {
+            gw2[l] += d_delta2[l] * s2[l];
+        }
+        let dh2: Vec<f64> = (0..h2)
+            .map(|l| -2.0 * row.h2[l] * d_delta2[l] * w2[l])
+            .collect();
+        tanh_backward(d, &row, 0.0, &dh1, &dh2, &mut grad_gp);
+    }
+    let mut grad = Mlp::zeros(d.dims, d.out_bias);
+    combine(&mut grad, &[(1.0, &grad_gan), (gp_weight, &grad_gp)]);
+    DacDisc {
+        gan,
+        gp,
+        expert_logit,
+        policy_logit,
+        grad_gan,
+        grad_gp,
+        grad,
+    }
+}
+
+/// The critics' step: values and both critics' gradients.
+#[derive(Clone, Debug)]
+pub struct DacCritics {
+    /// `mean (Q₁ − y)² + mean (Q₂ − y)²`.
+    pub loss: f64,
+    pub reward: f64,
+    /// `mean Q₁(s, a)`.
+    pub q: f64,
+    pub grads: [Mlp<f64>; 2],
+}
+
+/// DAC step 3: `y = r + γ (min_k Q̄_k(s′, a′) − α log π(a′|s′))`, `a′ ~ π(·|s′)` with noise
+/// `eps` (a constant target: no gradient), `L_Q = mean (Q₁(s, a) − y)² + mean (Q₂(s, a) − y)²`.
+#[allow(clippy::too_many_arguments)]
+pub fn dac_critics(
+    q: &[Mlp<f64>; 2],
+    tgt_q: &[Mlp<f64>; 2],
+    actor: &Actor<f64>,
+    s: &[f64],
+    a: &[f64],
+    s2: &[f64],
+    r: &[f64],
+    eps: &[f64],
+    gamma: f64,
+    alpha: f64,
+) -> DacCritics {
+    let (obs, act) = (actor.obs_dim(), actor.act_dim);
+    let n = r.len();
+    let nf = n as f64;
+    let next = actor_call(actor, s2, eps);
+    let x2 = concat(s2, &actions(&next), obs, act);
+    let x = concat(s, a, obs, act);
+    let dim = obs + act;
+    let y: Vec<f64> = (0..n)
+        .map(|i| {
+            let xr = &x2[i * dim..(i + 1) * dim];
+            let q1 = mlp_forward(&tgt_q[0], xr).out[0];
+            let q2 = mlp_forward(&tgt_q[1], xr).out[0];
+            r[i] + gamma * (q1.min(q2) - alpha * log_prob(&next[i]))
+        })
+        .collect();
+    let mut grads = [
+        Mlp::zeros(q[0].dims, q[0].out_bias),
+        Mlp::zeros(q[1].dims, q[1].out_bias),
+    ];
+    let (mut loss, mut q_mean) = (0.0, 0.0);
+    for k in 0..2 {
+        for i in 0..n {
+            let row = mlp_forward(&q[k], &x[i * dim..(i + 1) * dim]);
+            let diff = row.out[0] - y[i];
+            loss += diff * diff / nf;
+            if k == 0 {
+                q_mean += row.out[0] / nf;
+            }
+            mlp_backward(&q[k], &row, &[2.0 * diff / nf], &mut grads[k]);
+        }
+    }
+    DacCritics {
+        loss,
+        reward: mean(r),
+        q: q_mean,
+        grads,
+    }
+}
+
+/// The actor's and the temperature's step.
+#[derive(Clone, Debug)]
+pub struct DacActor {
+    /// `L_π`, the orthogonal regulariser included.
+    pub loss: f64,
+    pub orth_reg: f64,
+    /// `L_α`; also its own gradient in `log α` (it is linear in α).
+    pub alpha_loss: f64,
+    /// Masked mean of `−log π(a|s)`.
+    pub entropy: f64,
+    /// `∂L_π/∂θ_π`.
+    pub grad: Mlp<f64>,
+}
+
+/// DAC step 4, with `a ~ π(·|s)` (noise `eps`) and `w_i = m_i / (Σ m + ε)`:
+/// `L_π = Σ_i w_i (α log π(a_i|s_i) − min_k Q_k(s_i, a_i)) + orth·R(π)`,
+/// `L_α = Σ_i w_i α (−log π(a_i|s_i) − H̄)`. Per row, with `u = μ + σ ε`, `a = tanh u`,
+/// `q_a = ∂ min_k Q_k/∂a` (the smaller critic's, Q₁ on a tie): `∂ log π/∂u = 2a`,
+/// `∂ log π/∂log σ|_u = −1`, so `∂L/∂μ = w (2αa − q_a (1 − a²))` and
+/// `∂L/∂log σ = w (α (2aσε − 1) − q_a (1 − a²) σε)`.
+#[allow(clippy::too_many_arguments)]
+pub fn dac_actor(
+    actor: &Actor<f64>,
+    q: &[Mlp<f64>; 2],
+    s: &[f64],
+    eps: &[f64],
+    alpha: f64,
+    target_entropy: f64,
+    orth_weight: f64,
+) -> DacActor {
+    let (obs, act) = (actor.obs_dim(), actor.act_dim);
+    let half_range = 0.5 * (actor.log_std_max - actor.log_std_min);
+    let rows = actor_call(actor, s, eps);
+    let m = not_absorbing(s, obs);
+    let denom = m.iter().sum::<f64>() + MASK_EPS;
+    let mut grad = Mlp::zeros(actor.net.dims, true);
+    let (mut loss, mut alpha_loss, mut entropy) = (0.0, 0.0, 0.0);
+    for (i, row) in rows.iter().enumerate() {
+        let w = m[i] / denom;
+        let lp = log_prob(row);
+        let x = concat(&s[i * obs..(i + 1) * obs], &row.a, obs, act);
+        let (r1, r2) = (mlp_forward(&q[0], &x), mlp_forward(&q[1], &x));
+        let first = r1.out[0] <= r2.out[0];
+        loss += w * (alpha * lp - r1.out[0].min(r2.out[0]));
+        alpha_loss += w * alpha * (-lp - target_entropy);
+        entropy += w * -lp;
+        // q_a: the input gradient of the smaller critic (no critic parameter gradient).
+        let (qk, rk) = if first { (&q[0], &r1) } else { (&q[1], &r2) };
+        let mut scratch = Mlp::zeros(qk.dims, qk.out_bias);
+        let qa = mlp_backward(qk, rk, &[1.0], &mut scratch)[obs..].to_vec();
+        let mut dout = vec![0.0; 2 * act];
+        for j in 0..act {
+            let a = row.a[j];
+            let se = row.log_std[j].exp() * row.eps[j];
+            let qa_u = qa[j] * (1.0 - a * a);
+            let dmu = w * (2.0 * alpha * a - qa_u);
+            let dls = w * (alpha * (2.0 * a * se - 1.0) - qa_u * se);
+            let tr = row.mlp.out[act + j].tanh();
+            dout[j] = dmu;
+            dout[act + j] = dls * half_range * (1.0 - tr * tr);
+        }
+        mlp_backward(&actor.net, &row.mlp, &dout, &mut grad);
+    }
+    let (orth_reg, g_orth) = orthogonal_regulariser(&actor.net);
+    loss += orth_weight * orth_reg;
+    for (g, &x) in grad.data.iter_mut().zip(&g_orth.data) {
+        *g += orth_weight * x;
+    }
+    DacActor {
+        loss,
+        orth_reg,
+        alpha_loss,
+        entropy,
+        grad,
+    }
+}
+
+/// DAC's optional expert-imitation term of the actor (`dac.bc_weight`), unweighted:
+/// `Σ_i m_i ‖tanh μ(s*_i) − a*_i‖² / (Σ m + ε)` (the mode action, `m` the absorbing mask),
+/// and its gradient `∂μ = w · 2 (a − a*) (1 − a²)` (log σ gets none).
+pub fn dac_actor_bc(actor: &Actor<f64>, expert_s: &[f64], expert_a: &[f64]) -> (f64, Mlp<f64>) {
+    let (obs, act) = (actor.obs_dim(), actor.act_dim);
+    let m = not_absorbing(expert_s, obs);
+    let denom = m.iter().sum::<f64>() + MASK_EPS;
+    let mut grad = Mlp::zeros(actor.net.dims, true);
+    let mut value = 0.0;
+    for (i, sr) in expert_s.chunks_exact(obs).enumerate() {
+        let w = m[i] / denom;
+        let row = mlp_forward(&actor.net, sr);
+        let mut dout = vec![0.0; 2 * act];
+        for j in 0..act {
+            let a = row.out[j].tanh();
+            let r = a - expert_a[i * act + j];
+            value += w * r * r;
+            dout[j] = w * 2.0 * r * (1.0 - a * a);
+        }
+        mlp_backward(&actor.net, &row, &dout, &mut grad);
     }
     (value, grad)
 }

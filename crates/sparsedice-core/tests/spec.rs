@@ -482,3 +482,314 @@ fn spec_matches_finite_differences() {
     );
     eprintln!("spec vs FD: max rel err {:.2e}", a.max(b).max(c));
 }
+
+// ---------------------------------------------------------------------------------------
+// DAC: `dac.rs`'s generic step functions (the ones `DacState::update` composes) against the
+// spec's §8, and the spec against central differences.
+// ---------------------------------------------------------------------------------------
+
+mod dac {
+    use super::*;
+    use sparsedice_core::dac::{
+        DiscObjective, DiscWork, SacWork, actor_bc_grad, actor_loss_grad, critic_loss_grad,
+        disc_loss_grad,
+    };
+
+    /// Observation width with the absorbing flag (last column).
+    const SD: usize = 6;
+    const N: usize = 9;
+    const GAMMA: f64 = 0.99;
+    const ALPHA: f64 = 0.3;
+    const DISC_GP: f64 = 10.0;
+    const ORTH: f64 = 1e-2;
+
+    pub(super) struct DacWorld {
+        pub disc: Mlp<f64>,
+        pub q: [Mlp<f64>; 2],
+        pub tgt_q: [Mlp<f64>; 2],
+        pub pi: Actor<f64>,
+        /// expert_x, policy_x (`[N, SD+A]`), u, s, a, s2, r, eps_next, eps_actor, expert_s,
+        /// expert_a.
+        pub data: Vec<Vec<f64>>,
+    }
+
+    fn noisy(rng: &mut Pcg64, dims: [usize; 4], scale: f64) -> Mlp<f64> {
+        let mut m = Mlp::<f64>::orthogonal(dims, true, rng);
+        for x in &mut m.data {
+            *x += scale * rng.sample::<f64, _>(StandardNormal);
+        }
+        m
+    }
+
+    /// States with the flag column: rows 1 and 4 absorbing (zeros, flag 1).
+    fn states(rng: &mut Pcg64) -> Vec<f64> {
+        let mut s = normal(rng, N * SD, 1.0);
+        for i in 0..N {
+            let absorbing = i == 1 || i == 4;
+            for k in 0..SD - 1 {
+                if absorbing {
+                    s[i * SD + k] = 0.0;
+                }
+            }
+            s[i * SD + SD - 1] = if absorbing { 1.0 } else { 0.0 };
+        }
+        s
+    }
+
+    pub(super) fn dac_world(seed: u64, h: usize, h_d: usize) -> DacWorld {
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let d0 = SD + A;
+        let disc = noisy(&mut rng, [d0, h_d, h_d + 2, 1], 0.3);
+        let q = [
+            noisy(&mut rng, [d0, h, h, 1], 0.2),
+            noisy(&mut rng, [d0, h, h, 1], 0.2),
+        ];
+        let tgt_q = [
+            noisy(&mut rng, [d0, h, h, 1], 0.2),
+            noisy(&mut rng, [d0, h, h, 1], 0.2),
+        ];
+        let pi = Actor {
+            net: noisy(&mut rng, [SD, h, h, 2 * A], 0.1),
+            act_dim: A,
+            log_std_min: -5.0,
+            log_std_max: 2.0,
+        };
+        let acts = |rng: &mut Pcg64| -> Vec<f64> {
+            (0..N * A).map(|_| rng.random_range(-0.99..0.99)).collect()
+        };
+        // In this order (one stream): vec! evaluates its elements left to right.
+        let data = vec![
+            normal(&mut rng, N * d0, 1.0),                 // expert_x
+            normal(&mut rng, N * d0, 1.0),                 // policy_x
+            (0..N).map(|_| rng.random::<f64>()).collect(), // u
+            states(&mut rng),                              // s
+            acts(&mut rng),                                // a
+            states(&mut rng),                              // s2
+            normal(&mut rng, N, 1.0),                      // r
+            normal(&mut rng, N * A, 1.0),                  // eps_next
+            normal(&mut rng, N * A, 1.0),                  // eps_actor
+            states(&mut rng),                              // expert_s
+            acts(&mut rng),                                // expert_a
+        ];
+        DacWorld {
+            disc,
+            q,
+            tgt_q,
+            pi,
+            data,
+        }
+    }
+
+    fn target_entropy() -> f64 {
+        -(A as f64)
+    }
+
+    fn engine_vs_spec(name: &str, w: &DacWorld) -> f64 {
+        let d = &w.data;
+        let mut worst = 0.0f64;
+        let mut check = |what: &str, r: f64| {
+            assert!(r <= TOL, "{name}: {what}: relative difference {r:.3e}");
+            worst = worst.max(r);
+        };
+        // Discriminator: the GAN loss alone (penalty weight 0), and with the penalty.
+        let sp = spec::dac_discriminator(&w.disc, &d[0], &d[1], &d[2], DISC_GP);
+        let mut g0 = Mlp::zeros(w.disc.dims, true);
+        let mut g = Mlp::zeros(w.disc.dims, true);
+        let l0 = disc_loss_grad(
+            &w.disc,
+            &d[0],
+            &d[1],
+            &d[2],
+            DiscObjective::gp(0.0),
+            &mut DiscWork::default(),
+            &mut g0,
+        );
+        let l = disc_loss_grad(
+            &w.disc,
+            &d[0],
+            &d[1],
+            &d[2],
+            DiscObjective::gp(DISC_GP),
+            &mut DiscWork::default(),
+            &mut g,
+        );
+        assert!(sp.gp > 1e-3, "{name}: the penalty is active");
+        check("disc gan", rel(l.gan, sp.gan));
+        check("disc gan (penalty weight 0)", rel(l0.gan, sp.gan));
+        check("disc gp", rel(l.gp, sp.gp));
+        check("disc expert logit", rel(l.expert_logit, sp.expert_logit));
+        check("disc policy logit", rel(l.policy_logit, sp.policy_logit));
+        check(
+            "grad disc/gan",
+            grad_rel("grad disc/gan", &g0, &sp.grad_gan),
+        );
+        check("grad disc/total", grad_rel("grad disc/total", &g, &sp.grad));
+        let mut g_gp = g.clone();
+        for (o, (&a, &b)) in g_gp.data.iter_mut().zip(g.data.iter().zip(&g0.data)) {
+            *o = (a - b) / DISC_GP;
+        }
+        check("grad disc/gp", grad_rel("grad disc/gp", &g_gp, &sp.grad_gp));
+        // Critics.
+        let sc = spec::dac_critics(
+            &w.q, &w.tgt_q, &w.pi, &d[3], &d[4], &d[5], &d[6], &d[7], GAMMA, ALPHA,
+        );
+        let mut grads = [Mlp::zeros(w.q[0].dims, true), Mlp::zeros(w.q[1].dims, true)];
+        let lc = critic_loss_grad(
+            &w.q,
+            &w.tgt_q,
+            &w.pi,
+            &d[3],
+            &d[4],
+            &d[5],
+            &d[6],
+            &d[7],
+            GAMMA,
+            ALPHA,
+            &mut SacWork::default(),
+            &mut grads,
+        );
+        check("critic loss", rel(lc.loss, sc.loss));
+        check("critic reward", rel(lc.reward, sc.reward));
+        check("critic q", rel(lc.q, sc.q));
+        for k in 0..2 {
+            check(
+                &format!("grad critic {}", k + 1),
+                grad_rel("grad critic", &grads[k], &sc.grads[k]),
+            );
+        }
+        // Actor and temperature.
+        let sa = spec::dac_actor(&w.pi, &w.q, &d[3], &d[8], ALPHA, target_entropy(), ORTH);
+        let mut ga = Mlp::zeros(w.pi.net.dims, true);
+        let la = actor_loss_grad(
+            &w.pi,
+            &w.q,
+            &d[3],
+            &d[8],
+            ALPHA,
+            target_entropy(),
+            ORTH,
+            &mut SacWork::default(),
+            &mut ga,
+        );
+        check("actor loss", rel(la.loss, sa.loss));
+        check("actor orth_reg", rel(la.orth_reg, sa.orth_reg));
+        check("alpha loss", rel(la.alpha_loss, sa.alpha_loss));
+        check("entropy", rel(la.entropy, sa.entropy));
+        check("grad actor", grad_rel("grad actor", &ga, &sa.grad));
+        // The actor's expert-imitation term (weight 1, unweighted value).
+        let (bv, bg) = spec::dac_actor_bc(&w.pi, &d[9], &d[10]);
+        let mut gb = Mlp::zeros(w.pi.net.dims, true);
+        let vb = actor_bc_grad(&w.pi, &d[9], &d[10], 1.0, &mut None, &mut gb);
+        check("actor bc", rel(vb, bv));
+        check("grad actor bc", grad_rel("grad actor bc", &gb, &bg));
+        eprintln!("{name}: 13 values and 7 gradients match, max rel diff {worst:.2e}");
+        worst
+    }
+
+    #[test]
+    fn dac_engine_matches_spec() {
+        let a = engine_vs_spec("dac h7 hd9", &dac_world(51, 7, 9));
+        let b = engine_vs_spec("dac h13 hd7", &dac_world(52, 13, 7));
+        eprintln!("dac: max rel diff {:.2e}", a.max(b));
+    }
+
+    /// `max |analytic − FD| / max |FD|` of `f` over `params`.
+    fn fd_rel(
+        what: &str,
+        params: &mut [f64],
+        analytic: &[f64],
+        f: &mut dyn FnMut(&[f64]) -> f64,
+    ) -> f64 {
+        let h = 1e-6;
+        let (mut err, mut scale) = (0.0f64, 0.0f64);
+        for i in 0..params.len() {
+            let x0 = params[i];
+            params[i] = x0 + h;
+            let up = f(params);
+            params[i] = x0 - h;
+            let down = f(params);
+            params[i] = x0;
+            let fd = (up - down) / (2.0 * h);
+            err = err.max((fd - analytic[i]).abs());
+            scale = scale.max(fd.abs());
+        }
+        assert!(
+            scale > 1e-4 && err <= FD_TOL * scale,
+            "{what}: max |spec − FD| = {err:.3e} (max |FD| = {scale:.3e})"
+        );
+        err / scale
+    }
+
+    #[test]
+    fn dac_spec_matches_finite_differences() {
+        let w = dac_world(53, 7, 9);
+        let d = &w.data;
+        let mut worst = 0.0f64;
+        // Discriminator: the GAN loss, the penalty, the total.
+        let sp = spec::dac_discriminator(&w.disc, &d[0], &d[1], &d[2], DISC_GP);
+        for (what, g, pick) in [
+            ("disc gan", &sp.grad_gan, 0),
+            ("disc gp", &sp.grad_gp, 1),
+            ("disc total", &sp.grad, 2),
+        ] {
+            let mut p = w.disc.data.clone();
+            worst = worst.max(fd_rel(what, &mut p, &g.data, &mut |p| {
+                let mut m = w.disc.clone();
+                m.data.copy_from_slice(p);
+                let s = spec::dac_discriminator(&m, &d[0], &d[1], &d[2], DISC_GP);
+                [s.gan, s.gp, s.gan + DISC_GP * s.gp][pick]
+            }));
+        }
+        // Both critics.
+        let sc = spec::dac_critics(
+            &w.q, &w.tgt_q, &w.pi, &d[3], &d[4], &d[5], &d[6], &d[7], GAMMA, ALPHA,
+        );
+        for k in 0..2 {
+            let mut p = w.q[k].data.clone();
+            worst = worst.max(fd_rel(
+                &format!("critic {}", k + 1),
+                &mut p,
+                &sc.grads[k].data,
+                &mut |p| {
+                    let mut q = w.q.clone();
+                    q[k].data.copy_from_slice(p);
+                    spec::dac_critics(
+                        &q, &w.tgt_q, &w.pi, &d[3], &d[4], &d[5], &d[6], &d[7], GAMMA, ALPHA,
+                    )
+                    .loss
+                },
+            ));
+        }
+        // The actor (through min Q, the log-density and the orthogonal regulariser).
+        let sa = spec::dac_actor(&w.pi, &w.q, &d[3], &d[8], ALPHA, target_entropy(), ORTH);
+        let mut p = w.pi.net.data.clone();
+        worst = worst.max(fd_rel("actor", &mut p, &sa.grad.data, &mut |p| {
+            let mut pi = w.pi.clone();
+            pi.net.data.copy_from_slice(p);
+            spec::dac_actor(&pi, &w.q, &d[3], &d[8], ALPHA, target_entropy(), ORTH).loss
+        }));
+        // The temperature, stepped in log α: ∂L_α/∂log α = L_α.
+        let mut la = [ALPHA.ln()];
+        worst = worst.max(fd_rel("temperature", &mut la, &[sa.alpha_loss], &mut |p| {
+            spec::dac_actor(
+                &w.pi,
+                &w.q,
+                &d[3],
+                &d[8],
+                p[0].exp(),
+                target_entropy(),
+                ORTH,
+            )
+            .alpha_loss
+        }));
+        // The expert-imitation term.
+        let (_, bg) = spec::dac_actor_bc(&w.pi, &d[9], &d[10]);
+        let mut p = w.pi.net.data.clone();
+        worst = worst.max(fd_rel("actor bc", &mut p, &bg.data, &mut |p| {
+            let mut pi = w.pi.clone();
+            pi.net.data.copy_from_slice(p);
+            spec::dac_actor_bc(&pi, &d[9], &d[10]).0
+        }));
+        eprintln!("dac spec vs FD: 8 gradients, max rel err {worst:.2e}");
+    }
+}
