@@ -423,9 +423,18 @@ fn shipped_configs_parse_and_validate() {
         }
     }
     assert_eq!(
-        n, 21,
-        "4 envs x (bc, valuedice, sparsedice, sparsedice-paper, dac) + quickstart"
+        n, 25,
+        "4 envs x (recommended, bc, valuedice, sparsedice, sparsedice-paper, dac) + quickstart"
     );
+    // `<env>.yaml`, the recommended method: the reference DAC with layer-normalized critics,
+    // nothing else changed.
+    for env in ["hopper", "halfcheetah", "walker2d", "ant"] {
+        let rec = Config::load(&dir.join(format!("{env}.yaml"))).unwrap();
+        let mut dac = Config::load(&dir.join(format!("{env}-dac.yaml"))).unwrap();
+        assert!(!dac.learner.dac_params().critic_layer_norm, "{env}");
+        dac.learner.dac.as_mut().unwrap().critic_layer_norm = true;
+        assert_eq!(rec.to_yaml().unwrap(), dac.to_yaml().unwrap(), "{env}");
+    }
     let hopper = Config::load(&dir.join("hopper-sparsedice.yaml")).unwrap();
     assert_eq!(
         (

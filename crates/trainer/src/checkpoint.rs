@@ -3,7 +3,7 @@
 //! loop RNG, counters, normalization, the training env's exact snapshot, the interval
 //! accumulators of the next metrics row, and the metrics file length.
 //!
-//! File layout: magic `SDCKPT07` (the last two digits are the layout version), payload length (u64 LE), sha256 of the payload, bincode
+//! File layout: magic `SDCKPT08` (the last two digits are the layout version), payload length (u64 LE), sha256 of the payload, bincode
 //! payload. Written atomically (temp, fsync, rename, fsync dir).
 
 use crate::atomic;
@@ -18,7 +18,33 @@ use sparsedice_core::Learner;
 use std::path::Path;
 
 /// The file magic; its last two digits are the layout version.
-pub const MAGIC: &[u8; 8] = b"SDCKPT07";
+pub const MAGIC: &[u8; 8] = b"SDCKPT08";
+
+/// Sums over the current metrics interval; closing a row takes them (`mem::take`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Interval {
+    /// Sums and counts of `metrics::LOSS_COLUMNS[2..]` (`nu_loss` and `pi_loss` included).
+    pub loss_sums: Vec<f64>,
+    pub loss_counts: Vec<u64>,
+    pub updates: u64,
+    pub train_return_sum: f64,
+    pub train_episodes: u64,
+    pub env_warnings: u64,
+}
+
+impl Default for Interval {
+    fn default() -> Self {
+        let n = LOSS_COLUMNS.len() - 2;
+        Interval {
+            loss_sums: vec![0.0; n],
+            loss_counts: vec![0; n],
+            updates: 0,
+            train_return_sum: 0.0,
+            train_episodes: 0,
+            env_warnings: 0,
+        }
+    }
+}
 
 /// Counters and accumulators of the training loop.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -33,15 +59,7 @@ pub struct LoopState {
     /// The current (normalized, with indicator) observation.
     pub obs: Vec<f32>,
     /// Accumulators of the next metrics row.
-    pub nu_loss_sum: f64,
-    pub pi_loss_sum: f64,
-    /// Sums and counts of `metrics::LOSS_COLUMNS[2..]` over the interval.
-    pub loss_sums: Vec<f64>,
-    pub loss_counts: Vec<u64>,
-    pub interval_updates: u64,
-    pub train_return_sum: f64,
-    pub train_episodes_in_interval: u64,
-    pub env_warnings: u64,
+    pub interval: Interval,
     /// Wall time (s) of all previous sessions of this run, and at the interval's start.
     pub wall_s: f64,
     pub interval_start_wall_s: f64,
@@ -216,14 +234,16 @@ impl Checkpoint {
             ("env_step", st.env_step),
             ("episodes", st.episodes),
             ("episode_step", st.episode_step),
-            ("interval_updates", st.interval_updates),
-            ("train_episodes_in_interval", st.train_episodes_in_interval),
-            ("env_warnings", st.env_warnings),
+            ("interval.updates", st.interval.updates),
+            ("interval.train_episodes", st.interval.train_episodes),
+            ("interval.env_warnings", st.interval.env_warnings),
         ];
-        for (name, v) in counters
-            .into_iter()
-            .chain(st.loss_counts.iter().map(|&c| ("loss_counts", c)))
-        {
+        for (name, v) in counters.into_iter().chain(
+            st.interval
+                .loss_counts
+                .iter()
+                .map(|&c| ("interval.loss_counts", c)),
+        ) {
             if v > sparsedice_core::learner::MAX_COUNT {
                 return Err(format!("state.{name} is {v}, past any run"));
             }
@@ -232,11 +252,12 @@ impl Checkpoint {
             return Err(format!("state.wall_s is {}", st.wall_s));
         }
         let n = LOSS_COLUMNS.len() - 2;
-        if self.state.loss_sums.len() != n || self.state.loss_counts.len() != n {
+        let iv = &self.state.interval;
+        if iv.loss_sums.len() != n || iv.loss_counts.len() != n {
             return Err(format!(
                 "loss accumulators have {}/{} entries, expected {n}",
-                self.state.loss_sums.len(),
-                self.state.loss_counts.len()
+                iv.loss_sums.len(),
+                iv.loss_counts.len()
             ));
         }
         let online = self.learner.algo() != sparsedice_core::Algo::Bc;

@@ -147,18 +147,21 @@ impl Row {
     }
 
     /// This row's line of `metrics.csv`: the bytes [`MetricsWriter::write`] appends.
-    pub fn to_csv(&self) -> String {
+    #[cfg(test)]
+    fn to_csv(&self) -> String {
         joined(&self.fields())
     }
 
     /// This row's line of `losses.csv`: the bytes [`MetricsWriter::write_losses`] appends.
-    pub fn losses_csv(&self) -> String {
+    #[cfg(test)]
+    fn losses_csv(&self) -> String {
         joined(&self.loss_fields())
     }
 }
 
 /// The fields joined by commas, ending in `\n`: what [`csv_line`] writes for fields that need
 /// no quotes (a unit test pins the two to each other on numbers and the column names).
+#[cfg(test)]
 fn joined(fields: &[String]) -> String {
     let mut line = fields.join(",");
     line.push('\n');
@@ -244,11 +247,6 @@ impl MetricsWriter {
     pub fn write_record(&mut self, fields: &[String]) -> Result<()> {
         let line = csv_line(fields).map_err(|e| TrainError::io(&self.path, e.into()))?;
         self.write_bytes(&line)
-    }
-
-    /// Append one line as it is (it ends in `\n`).
-    pub fn write_line(&mut self, line: &str) -> Result<()> {
-        self.write_bytes(line.as_bytes())
     }
 
     /// Append one line. A failed or torn append (a crash, a full disk) leaves bytes past the
