@@ -6,7 +6,6 @@
 //! generic code as the f32 learner.
 
 use rand::{RngExt, SeedableRng};
-use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
 use sparsedice_core::actor::Actor;
 use sparsedice_core::dac::{
@@ -15,25 +14,15 @@ use sparsedice_core::dac::{
 };
 use sparsedice_core::nn::Mlp;
 
+mod support;
+
+use support::{central_diff, noisy_mlp, normal};
+
 const S: usize = 5; // absorbing flag included (last column)
 const A: usize = 2;
 const H: usize = 7;
 const B: usize = 5;
 const H_STEP: f64 = 1e-6;
-
-fn normal(rng: &mut Pcg64, n: usize, scale: f64) -> Vec<f64> {
-    (0..n)
-        .map(|_| scale * rng.sample::<f64, _>(StandardNormal))
-        .collect()
-}
-
-fn noisy_mlp(rng: &mut Pcg64, dims: [usize; 4], scale: f64) -> Mlp<f64> {
-    let mut m = Mlp::<f64>::orthogonal(dims, true, rng);
-    for x in &mut m.data {
-        *x += scale * rng.sample::<f64, _>(StandardNormal);
-    }
-    m
-}
 
 fn actor(rng: &mut Pcg64) -> Actor<f64> {
     Actor {
@@ -63,17 +52,11 @@ fn actions(rng: &mut Pcg64) -> Vec<f64> {
 
 /// Max relative error between an analytic gradient and central differences of `f`.
 fn compare(name: &str, params: &mut [f64], analytic: &[f64], f: &mut dyn FnMut(&[f64]) -> f64) {
+    let fd = central_diff(params, H_STEP, f);
     let mut worst = 0.0f64;
     let mut norm = 0.0f64;
-    for i in 0..params.len() {
-        let x0 = params[i];
-        params[i] = x0 + H_STEP;
-        let up = f(params);
-        params[i] = x0 - H_STEP;
-        let down = f(params);
-        params[i] = x0;
-        let fd = (up - down) / (2.0 * H_STEP);
-        let err = (fd - analytic[i]).abs() / (1e-6 + fd.abs().max(analytic[i].abs()));
+    for i in 0..fd.len() {
+        let err = (fd[i] - analytic[i]).abs() / (1e-6 + fd[i].abs().max(analytic[i].abs()));
         worst = worst.max(err);
         norm += analytic[i].abs();
     }

@@ -17,7 +17,7 @@ use sparsedice_core::engine::Engine;
 use sparsedice_core::nn::Mlp;
 use sparsedice_core::optim::orth_reg;
 use sparsedice_core::plan::{Plan, SD_TERM_NAMES, Terms};
-use sparsedice_core::shard::{Inputs, Nets};
+use sparsedice_core::shard::Nets;
 
 const S: usize = 5;
 const A: usize = 2;
@@ -26,98 +26,18 @@ const B: usize = 5;
 const GP_W: f64 = 10.0;
 const ORTH_W: f64 = 1e-4;
 
-struct World {
-    nu: Mlp<f64>,
-    pi: Actor<f64>,
-    tgt_nu: Mlp<f64>,
-    tgt_pi: Actor<f64>,
-    data: Vec<Vec<f64>>,
-    /// Per-row priors of the log-sum-exp term (`disc_ratio`), or ValueDICE's constants.
-    prior: Option<Vec<f64>>,
-}
+mod support;
 
-fn normal(rng: &mut Pcg64, n: usize, scale: f64) -> Vec<f64> {
-    (0..n)
-        .map(|_| scale * rng.sample::<f64, _>(StandardNormal))
-        .collect()
-}
+use support::{World, inputs, max_abs_err, nets, normal, world_fd};
 
 fn world(seed: u64) -> World {
-    let mut rng = Pcg64::seed_from_u64(seed);
-    let mut nu = Mlp::<f64>::orthogonal([S + A, H, H, 1], false, &mut rng);
-    let mut pinet = Mlp::<f64>::orthogonal([S, H, H, 2 * A], true, &mut rng);
-    // Nonzero biases and a larger ν output so every path carries signal.
-    for x in &mut nu.data {
-        *x += 0.1 * rng.sample::<f64, _>(StandardNormal);
-    }
-    for x in &mut pinet.data {
-        *x += 0.1 * rng.sample::<f64, _>(StandardNormal);
-    }
-    let pi = Actor {
-        net: pinet,
-        act_dim: A,
-        log_std_min: -5.0,
-        log_std_max: 2.0,
-    };
-    let mut tgt_nu = nu.clone();
-    let mut tgt_pi = pi.clone();
-    for x in tgt_nu.data.iter_mut().chain(tgt_pi.net.data.iter_mut()) {
-        *x += 0.05 * rng.sample::<f64, _>(StandardNormal);
-    }
-    let mut data = Vec::new();
-    for _ in 0..4 {
-        data.push(normal(&mut rng, B * S, 1.0)); // expert_s, expert_s2, rb_s, rb_s2
-    }
-    data.push(
-        normal(&mut rng, B * A, 1.0)
-            .into_iter()
-            .map(f64::tanh)
-            .collect(),
-    ); // expert_a
-    for _ in 0..3 {
-        data.push((0..B * A).map(|_| rng.random_range(-1.0..1.0)).collect()); // rb_a, contrast, uniform
-    }
-    for _ in 0..8 {
-        data.push(normal(&mut rng, B * A, 1.0)); // eps × 7, eps_tgt
-    }
-    data.push((0..B).map(|_| rng.random::<f64>()).collect()); // gp_u
-    World {
-        nu,
-        pi,
-        tgt_nu,
-        tgt_pi,
-        data,
-        prior: None,
-    }
-}
-
-fn inputs(w: &World) -> Inputs<'_, f64> {
-    let d = &w.data;
-    Inputs {
-        expert_s: &d[0],
-        expert_s2: &d[1],
-        rb_s: &d[2],
-        rb_s2: &d[3],
-        expert_a: &d[4],
-        rb_a: &d[5],
-        contrast_a: &d[6],
-        uniform_a: &d[7],
-        eps: std::array::from_fn(|k| &d[8 + k][..]),
-        eps_tgt: &d[15],
-        gp_u: &d[16],
-        prior: w.prior.as_deref(),
-    }
+    support::world(seed, S, A, H, B)
 }
 
 /// Every term's value at the world's parameters (dice_nonlinear as log Σ p e^d).
 fn values(w: &World, plan: &Plan) -> Vec<(String, f64)> {
     let mut e = Engine::<f64>::new(plan.clone(), B, 1);
-    let nets = Nets {
-        nu: &w.nu,
-        pi: &w.pi,
-        tgt_nu: &w.tgt_nu,
-        tgt_pi: &w.tgt_pi,
-    };
+    let nets = nets(w);
     let t: Terms = e.forward(&nets, &inputs(w));
     let lse = e.globals.dice.max + e.globals.dice.z.ln();
     let mut scratch = Vec::new();
@@ -163,12 +83,7 @@ fn check_world(name: &str, plan: Plan, mut w: World) {
     let mut e = Engine::<f64>::new(plan.clone(), B, 1);
     let mut analytic: Vec<(String, Mlp<f64>)> = Vec::new();
     {
-        let nets = Nets {
-            nu: &w.nu,
-            pi: &w.pi,
-            tgt_nu: &w.tgt_nu,
-            tgt_pi: &w.tgt_pi,
-        };
+        let nets = nets(&w);
         let inp = inputs(&w);
         let mut terms = e.forward(&nets, &inp);
         for (key, co) in term_coefs(&plan, GP_W, ORTH_W) {
@@ -191,44 +106,18 @@ fn check_world(name: &str, plan: Plan, mut w: World) {
         }
     }
     let names: Vec<String> = values(&w, &plan).into_iter().map(|(k, _)| k).collect();
-    let h = 1e-6;
     let mut checked = 0;
     for net in ["grad_nu", "grad_pi"] {
-        let n_params = if net == "grad_nu" {
-            w.nu.data.len()
-        } else {
-            w.pi.net.data.len()
-        };
-        let mut fd: Vec<Vec<f64>> = vec![vec![0.0; n_params]; names.len()];
-        for i in 0..n_params {
-            fn p<'a>(w: &'a mut World, net: &str, i: usize) -> &'a mut f64 {
-                if net == "grad_nu" {
-                    &mut w.nu.data[i]
-                } else {
-                    &mut w.pi.net.data[i]
-                }
-            }
-            let x0 = *p(&mut w, net, i);
-            *p(&mut w, net, i) = x0 + h;
-            let plus = values(&w, &plan);
-            *p(&mut w, net, i) = x0 - h;
-            let minus = values(&w, &plan);
-            *p(&mut w, net, i) = x0;
-            for (t, (a, b)) in plus.iter().zip(&minus).enumerate() {
-                fd[t][i] = (a.1 - b.1) / (2.0 * h);
-            }
-        }
+        let fd = world_fd(&mut w, net == "grad_nu", 1e-6, names.len(), &mut |w| {
+            values(w, &plan)
+        });
         for (key, g) in analytic.iter().filter(|(k, _)| k.starts_with(net)) {
             let term = &key[net.len() + 1..];
             let t = names
                 .iter()
                 .position(|n| n == term)
                 .unwrap_or_else(|| panic!("{name}: no value for {key}"));
-            let scale = fd[t].iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            let err = fd[t]
-                .iter()
-                .zip(&g.data)
-                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            let (err, scale) = max_abs_err(&fd[t], &g.data);
             assert!(
                 err <= 1e-6 * scale.max(1e-3),
                 "{name}: {key}: max |analytic − FD| = {err:.3e} (max |FD| = {scale:.3e})"

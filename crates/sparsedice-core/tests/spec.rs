@@ -7,14 +7,12 @@
 //! the engine.
 
 use rand::{RngExt, SeedableRng};
-use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
 use sparsedice_core::actor::Actor;
 use sparsedice_core::case::term_coefs;
 use sparsedice_core::engine::Engine;
 use sparsedice_core::nn::Mlp;
 use sparsedice_core::plan::{Coefs, Plan, SD_TERM_NAMES};
-use sparsedice_core::shard::{Inputs, Nets};
 use sparsedice_core::spec::{self, Config, Update};
 
 const S: usize = 5;
@@ -27,96 +25,12 @@ const TOL: f64 = 1e-10;
 const FD_TOL: f64 = 1e-6;
 const SD_W: [f64; 7] = [1.0, 0.5, 0.7, 0.3, 0.9, 1.3, 0.6];
 
-struct World {
-    b: usize,
-    nu: Mlp<f64>,
-    pi: Actor<f64>,
-    tgt_nu: Mlp<f64>,
-    tgt_pi: Actor<f64>,
-    /// expert_s, expert_s2, rb_s, rb_s2, expert_a, rb_a, contrast_a, uniform_a, eps × 7,
-    /// eps_tgt, gp_u.
-    data: Vec<Vec<f64>>,
-    prior: Option<Vec<f64>>,
-}
+mod support;
 
-fn normal(rng: &mut Pcg64, n: usize, scale: f64) -> Vec<f64> {
-    (0..n)
-        .map(|_| scale * rng.sample::<f64, _>(StandardNormal))
-        .collect()
-}
+use support::{World, inputs, max_abs_err, nets, normal, world_fd};
 
 fn world(seed: u64, h: usize, b: usize) -> World {
-    let mut rng = Pcg64::seed_from_u64(seed);
-    let mut nu = Mlp::<f64>::orthogonal([S + A, h, h, 1], false, &mut rng);
-    let mut pinet = Mlp::<f64>::orthogonal([S, h, h, 2 * A], true, &mut rng);
-    // Nonzero biases and perturbed kernels so that every path carries signal.
-    for x in nu.data.iter_mut().chain(pinet.data.iter_mut()) {
-        *x += 0.1 * rng.sample::<f64, _>(StandardNormal);
-    }
-    let pi = Actor {
-        net: pinet,
-        act_dim: A,
-        log_std_min: -5.0,
-        log_std_max: 2.0,
-    };
-    let mut tgt_nu = nu.clone();
-    let mut tgt_pi = pi.clone();
-    for x in tgt_nu.data.iter_mut().chain(tgt_pi.net.data.iter_mut()) {
-        *x += 0.05 * rng.sample::<f64, _>(StandardNormal);
-    }
-    let mut data = Vec::new();
-    for _ in 0..4 {
-        data.push(normal(&mut rng, b * S, 1.0));
-    }
-    data.push(
-        normal(&mut rng, b * A, 1.0)
-            .into_iter()
-            .map(f64::tanh)
-            .collect(),
-    );
-    for _ in 0..3 {
-        data.push((0..b * A).map(|_| rng.random_range(-1.0..1.0)).collect());
-    }
-    for _ in 0..8 {
-        data.push(normal(&mut rng, b * A, 1.0));
-    }
-    data.push((0..b).map(|_| rng.random::<f64>()).collect());
-    World {
-        b,
-        nu,
-        pi,
-        tgt_nu,
-        tgt_pi,
-        data,
-        prior: None,
-    }
-}
-
-fn inputs(w: &World) -> Inputs<'_, f64> {
-    let d = &w.data;
-    Inputs {
-        expert_s: &d[0],
-        expert_s2: &d[1],
-        rb_s: &d[2],
-        rb_s2: &d[3],
-        expert_a: &d[4],
-        rb_a: &d[5],
-        contrast_a: &d[6],
-        uniform_a: &d[7],
-        eps: std::array::from_fn(|k| &d[8 + k][..]),
-        eps_tgt: &d[15],
-        gp_u: &d[16],
-        prior: w.prior.as_deref(),
-    }
-}
-
-fn nets(w: &World) -> Nets<'_, f64> {
-    Nets {
-        nu: &w.nu,
-        pi: &w.pi,
-        tgt_nu: &w.tgt_nu,
-        tgt_pi: &w.tgt_pi,
-    }
+    support::world(seed, S, A, h, b)
 }
 
 fn plan(h: usize, sigmoid: bool, w: [f64; 7], share: bool) -> Plan {
@@ -381,14 +295,6 @@ fn fd_values(u: &Update) -> Vec<(String, f64)> {
     v
 }
 
-fn param<'a>(w: &'a mut World, net: &str, i: usize) -> &'a mut f64 {
-    if net == "nu" {
-        &mut w.nu.data[i]
-    } else {
-        &mut w.pi.net.data[i]
-    }
-}
-
 /// Central differences of the spec's values in every parameter of ν and of π, against the
 /// spec's gradients (each term's, and the totals). Returns the largest error relative to the
 /// largest FD component.
@@ -403,26 +309,11 @@ fn spec_vs_fd(name: &str, plan: &Plan, share: bool, mut w: World) -> f64 {
         }
     }
     let names: Vec<String> = fd_values(&base).into_iter().map(|x| x.0).collect();
-    let h = 1e-6;
     let (mut worst, mut checked) = (0.0f64, 0);
     for net in ["nu", "pi"] {
-        let n = if net == "nu" {
-            w.nu.data.len()
-        } else {
-            w.pi.net.data.len()
-        };
-        let mut fd = vec![vec![0.0; n]; names.len()];
-        for i in 0..n {
-            let x0 = *param(&mut w, net, i);
-            *param(&mut w, net, i) = x0 + h;
-            let plus = fd_values(&spec::update(&cfg, &nets(&w), &inputs(&w)));
-            *param(&mut w, net, i) = x0 - h;
-            let minus = fd_values(&spec::update(&cfg, &nets(&w), &inputs(&w)));
-            *param(&mut w, net, i) = x0;
-            for t in 0..names.len() {
-                fd[t][i] = (plus[t].1 - minus[t].1) / (2.0 * h);
-            }
-        }
+        let fd = world_fd(&mut w, net == "nu", 1e-6, names.len(), &mut |w| {
+            fd_values(&spec::update(&cfg, &nets(w), &inputs(w)))
+        });
         for (t, key) in names.iter().enumerate() {
             let g = match (net, key.as_str()) {
                 ("nu", "nu_total") => Some(&base.grad_nu),
@@ -432,11 +323,7 @@ fn spec_vs_fd(name: &str, plan: &Plan, share: bool, mut w: World) -> f64 {
                 (_, k) => base.term(k).grad_pi.as_ref(),
             };
             let Some(g) = g else { continue };
-            let scale = fd[t].iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            let err = fd[t]
-                .iter()
-                .zip(&g.data)
-                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            let (err, scale) = max_abs_err(&fd[t], &g.data);
             assert!(
                 scale > 1e-4 && err <= FD_TOL * scale,
                 "{name}: ∂{key}/∂{net}: max |spec − FD| = {err:.3e} (max |FD| = {scale:.3e})"
@@ -489,6 +376,7 @@ fn spec_matches_finite_differences() {
 // ---------------------------------------------------------------------------------------
 
 mod dac {
+    use super::support::{central_diff, noisy_mlp};
     use super::*;
     use sparsedice_core::dac::{
         DiscObjective, DiscWork, SacWork, actor_bc_grad, actor_loss_grad, critic_loss_grad,
@@ -513,14 +401,6 @@ mod dac {
         pub data: Vec<Vec<f64>>,
     }
 
-    fn noisy(rng: &mut Pcg64, dims: [usize; 4], scale: f64) -> Mlp<f64> {
-        let mut m = Mlp::<f64>::orthogonal(dims, true, rng);
-        for x in &mut m.data {
-            *x += scale * rng.sample::<f64, _>(StandardNormal);
-        }
-        m
-    }
-
     /// States with the flag column: rows 1 and 4 absorbing (zeros, flag 1).
     fn states(rng: &mut Pcg64) -> Vec<f64> {
         let mut s = normal(rng, N * SD, 1.0);
@@ -539,17 +419,17 @@ mod dac {
     pub(super) fn dac_world(seed: u64, h: usize, h_d: usize) -> DacWorld {
         let mut rng = Pcg64::seed_from_u64(seed);
         let d0 = SD + A;
-        let disc = noisy(&mut rng, [d0, h_d, h_d + 2, 1], 0.3);
+        let disc = noisy_mlp(&mut rng, [d0, h_d, h_d + 2, 1], 0.3);
         let q = [
-            noisy(&mut rng, [d0, h, h, 1], 0.2),
-            noisy(&mut rng, [d0, h, h, 1], 0.2),
+            noisy_mlp(&mut rng, [d0, h, h, 1], 0.2),
+            noisy_mlp(&mut rng, [d0, h, h, 1], 0.2),
         ];
         let tgt_q = [
-            noisy(&mut rng, [d0, h, h, 1], 0.2),
-            noisy(&mut rng, [d0, h, h, 1], 0.2),
+            noisy_mlp(&mut rng, [d0, h, h, 1], 0.2),
+            noisy_mlp(&mut rng, [d0, h, h, 1], 0.2),
         ];
         let pi = Actor {
-            net: noisy(&mut rng, [SD, h, h, 2 * A], 0.1),
+            net: noisy_mlp(&mut rng, [SD, h, h, 2 * A], 0.1),
             act_dim: A,
             log_std_min: -5.0,
             log_std_max: 2.0,
@@ -700,19 +580,8 @@ mod dac {
         analytic: &[f64],
         f: &mut dyn FnMut(&[f64]) -> f64,
     ) -> f64 {
-        let h = 1e-6;
-        let (mut err, mut scale) = (0.0f64, 0.0f64);
-        for i in 0..params.len() {
-            let x0 = params[i];
-            params[i] = x0 + h;
-            let up = f(params);
-            params[i] = x0 - h;
-            let down = f(params);
-            params[i] = x0;
-            let fd = (up - down) / (2.0 * h);
-            err = err.max((fd - analytic[i]).abs());
-            scale = scale.max(fd.abs());
-        }
+        let fd = central_diff(params, 1e-6, f);
+        let (err, scale) = max_abs_err(&fd, analytic);
         assert!(
             scale > 1e-4 && err <= FD_TOL * scale,
             "{what}: max |spec − FD| = {err:.3e} (max |FD| = {scale:.3e})"
