@@ -285,6 +285,7 @@ pub fn world_fd(
         *param_mut(w, nu, i) = x0 - h;
         let minus = f(w);
         *param_mut(w, nu, i) = x0;
+        assert_eq!((plus.len(), minus.len()), (n_values, n_values), "values per call");
         for (t, (a, b)) in plus.iter().zip(&minus).enumerate() {
             fd[t][i] = (a.1 - b.1) / (2.0 * h);
         }
@@ -294,6 +295,7 @@ pub fn world_fd(
 
 /// `(max |fd − analytic|, max |fd|)`.
 pub fn max_abs_err(fd: &[f64], analytic: &[f64]) -> (f64, f64) {
+    assert_eq!(fd.len(), analytic.len(), "gradient lengths");
     let err = fd
         .iter()
         .zip(analytic)
