@@ -1,5 +1,7 @@
 # Fig. 3 of the paper: SparseDice against ValueDICE under the same subsampling, with BC, DAC and
-# the project's recommended method (SparseDice + a penalty on ν's slope in the state) beside.
+# the project's short-run method (SparseDice + a penalty on ν's slope in the state) beside. The
+# recommended method at the reference size, DAC with layer-normalized critics (configs/<env>.yaml),
+# is not an arm yet: its runs are in results/sparse/dacln-* (docs/RESULTS.md, "Sparse imitation").
 # `trainer sweep experiments/fig3.yaml [--scale paper] [--jobs N] --results results`
 experiment: fig3
 title: "Fig. 3: SparseDice, ValueDICE, BC and DAC from 10 sparse trajectories"

@@ -1,5 +1,5 @@
-# Beyond the paper: the fewest examples at which the recommended method still reaches 80% of
-# the expert (Hopper, 10 trajectories, Periodic(t) for t = 20 … 500: 500 down to 20 examples).
+# Beyond the paper: the fewest examples at which the short-run method (SparseDice + state slope)
+# and DAC still reach 80% of the expert (Hopper, 10 trajectories, Periodic(t) for t = 20 … 500: 500 down to 20 examples).
 experiment: frontier
 title: "Frontier: SparseDice + state slope from 500 down to 20 examples (Hopper)"
 claim: "(Not the paper's.) The recommended method reaches 80% of the expert down to some example count; which one?"
