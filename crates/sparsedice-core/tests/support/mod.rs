@@ -285,7 +285,11 @@ pub fn world_fd(
         *param_mut(w, nu, i) = x0 - h;
         let minus = f(w);
         *param_mut(w, nu, i) = x0;
-        assert_eq!((plus.len(), minus.len()), (n_values, n_values), "values per call");
+        assert_eq!(
+            (plus.len(), minus.len()),
+            (n_values, n_values),
+            "values per call"
+        );
         for (t, (a, b)) in plus.iter().zip(&minus).enumerate() {
             fd[t][i] = (a.1 - b.1) / (2.0 * h);
         }
