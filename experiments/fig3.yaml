@@ -1,7 +1,6 @@
-# Fig. 3 of the paper: SparseDice against ValueDICE under the same subsampling, with BC, DAC and
-# the project's short-run method (SparseDice + a penalty on ν's slope in the state) beside. The
-# recommended method at the reference size, DAC with layer-normalized critics (configs/<env>.yaml),
-# is not an arm yet: its runs are in results/sparse/dacln-* (docs/RESULTS.md, "Sparse imitation").
+# Fig. 3 of the paper: SparseDice against ValueDICE under the same subsampling, with BC, DAC,
+# the project's short-run method (SparseDice + a penalty on ν's slope in the state) and the
+# recommended method (DAC with layer-normalized critics, configs/<env>.yaml) beside.
 # `trainer sweep experiments/fig3.yaml [--scale paper] [--jobs N] --results results`
 experiment: fig3
 title: "Fig. 3: SparseDice, ValueDICE, BC and DAC from 10 sparse trajectories"
@@ -18,6 +17,7 @@ axes:
     sparsedice-paper: {}
     dac: {}
     sparsedice: {}
+    recommended: {config: "configs/{env}.yaml"}
   sampler:
     p20: {sampler: {kind: periodic, t: 20, offset: random}}
     p100: {sampler: {kind: periodic, t: 100, offset: random}}
@@ -27,6 +27,7 @@ labels:
   sparsedice-paper: SparseDice (paper)
   dac: DAC
   sparsedice: SparseDice + state slope
+  recommended: DAC + LN critics (recommended)
   p20: Periodic(20), ≈500 examples
   p100: Periodic(100), ≈100 examples
   hopper: Hopper
@@ -34,8 +35,9 @@ labels:
 figure: {x: env_step, rows: sampler, cols: env, series: method}
 scales:
   # Fits this machine (2 cores): the DICE methods at hidden 64 and 8k env steps; BC (offline)
-  # at its reference size for 40k updates; DAC at the reference size to 20k env steps (by
-  # which it should reach 80% of the expert on Hopper).
+  # at its reference size for 40k updates; DAC and the recommended method at the reference size
+  # to 30k env steps on Hopper only (the runs of docs/RESULTS.md, "Sparse imitation"; at
+  # 5 updates per env step they cost 0.9 core-h each, so HalfCheetah's are left out here).
   reduced:
     seeds: [0, 1, 2]
     set: {max_env_steps: 8000, eval_interval: 500}
@@ -45,8 +47,12 @@ scales:
         bc: {}
         valuedice: {learner.hidden: 64}
         sparsedice-paper: {learner.hidden: 64}
-        dac: {max_env_steps: 20000, eval_interval: 1000}
+        dac: {max_env_steps: 30000, eval_interval: 1000}
         sparsedice: {learner.hidden: 64}
+        recommended: {max_env_steps: 30000, eval_interval: 1000}
+    exclude:
+      - {env: halfcheetah, method: dac}
+      - {env: halfcheetah, method: recommended}
   # The paper's: 4 envs, 10 seeds, 1e5 env steps × 5 updates at hidden 256 (the configs').
   paper:
     seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

@@ -63,7 +63,7 @@ impl<T: Real> Stats<T> {
         let (sum, sq) = self.acc.split_at_mut(h);
         for row in z[..n * h].chunks_exact(h) {
             for j in 0..h {
-                let x = row[j].to_f64();
+                let x = row[j].as_f64();
                 sum[j] += x;
                 sq[j] += x * x;
             }

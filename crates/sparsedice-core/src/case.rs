@@ -351,7 +351,7 @@ fn mlp_arrays<T: Real>(out: &mut BTreeMap<String, Array>, prefix: &str, net: &st
         } else {
             vec![d[i / 2 + 1]]
         };
-        let data = g.tensor(i).iter().map(|x| x.to_f64()).collect();
+        let data = g.tensor(i).iter().map(|x| x.as_f64()).collect();
         out.insert(
             format!("{prefix}/{net}_{}", PARAM_NAMES[i]),
             Array::new(&shape, data),
@@ -404,7 +404,7 @@ fn intermediates<T: Real>(
     out: &mut BTreeMap<String, Array>,
 ) {
     let (bt, a, d) = (case.batch, case.act, plan.d());
-    let col = |v: &[T]| Array::new(&[v.len(), 1], v.iter().map(|x| x.to_f64()).collect());
+    let col = |v: &[T]| Array::new(&[v.len(), 1], v.iter().map(|x| x.as_f64()).collect());
     // Actor samples (current π) and π_t's.
     // (name, actions, μ, log σ)
     type SampleArrays = (String, Vec<f64>, Vec<f64>, Vec<f64>);
@@ -419,9 +419,9 @@ fn intermediates<T: Real>(
             for i in 0..b {
                 let (src, dst) = ((k * b + i) * a, (sh.r0 + i) * a);
                 for j in 0..a {
-                    act[dst + j] = sh.pi.a[src + j].to_f64();
-                    ls[dst + j] = sh.pi.log_std[src + j].to_f64();
-                    mu[dst + j] = sh.pi.out[(k * b + i) * 2 * a + j].to_f64();
+                    act[dst + j] = sh.pi.a[src + j].as_f64();
+                    ls[dst + j] = sh.pi.log_std[src + j].as_f64();
+                    mu[dst + j] = sh.pi.out[(k * b + i) * 2 * a + j].as_f64();
                 }
             }
         }
@@ -432,9 +432,9 @@ fn intermediates<T: Real>(
         for sh in &engine.shards {
             for i in 0..sh.b {
                 for j in 0..a {
-                    act[(sh.r0 + i) * a + j] = sh.tpi.a[i * a + j].to_f64();
-                    ls[(sh.r0 + i) * a + j] = sh.tpi.log_std[i * a + j].to_f64();
-                    mu[(sh.r0 + i) * a + j] = sh.tpi.out[i * 2 * a + j].to_f64();
+                    act[(sh.r0 + i) * a + j] = sh.tpi.a[i * a + j].as_f64();
+                    ls[(sh.r0 + i) * a + j] = sh.tpi.log_std[i * a + j].as_f64();
+                    mu[(sh.r0 + i) * a + j] = sh.tpi.out[i * 2 * a + j].as_f64();
                 }
             }
         }
@@ -486,8 +486,8 @@ fn intermediates<T: Real>(
                 let (src, dst) = (half * b + i, half * bt + sh.r0 + i);
                 let row = nb.gp * b + src;
                 for j in 0..d {
-                    xs[dst * d + j] = sh.x[row * d + j].to_f64();
-                    gs[dst * d + j] = (sh.c[row] * sh.gq_unit[src * d + j]).to_f64();
+                    xs[dst * d + j] = sh.x[row * d + j].as_f64();
+                    gs[dst * d + j] = (sh.c[row] * sh.gq_unit[src * d + j]).as_f64();
                 }
             }
         }
@@ -501,7 +501,7 @@ fn intermediates<T: Real>(
         out.insert("inter/nu_tgt/expert".into(), col(engine.tgt_values(k)));
         out.insert(
             "inter/mu_D".into(),
-            Array::scalar(engine.globals.mu_d.to_f64()),
+            Array::scalar(engine.globals.mu_d.as_f64()),
         );
     }
     if let Some(k) = nb.ce {

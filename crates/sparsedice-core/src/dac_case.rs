@@ -264,17 +264,17 @@ fn mlp_arrays<T: Real>(
         } else {
             vec![d[i / 2 + 1]]
         };
-        let data = g.tensor(i).iter().map(|x| x.to_f64()).collect();
+        let data = g.tensor(i).iter().map(|x| x.as_f64()).collect();
         out.insert(key(PARAM_NAMES[i]), Array::new(&shape, data));
     }
 }
 
 fn mat<T: Real>(v: &[T], rows: usize, cols: usize) -> Array {
-    Array::new(&[rows, cols], v.iter().map(|x| x.to_f64()).collect())
+    Array::new(&[rows, cols], v.iter().map(|x| x.as_f64()).collect())
 }
 
 fn sc<T: Real>(x: T) -> Array {
-    Array::scalar(x.to_f64())
+    Array::scalar(x.as_f64())
 }
 
 fn concat<T: Real>(s: &[T], a: &[T], n: usize, sd: usize, ad: usize) -> Vec<T> {

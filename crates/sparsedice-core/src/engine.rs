@@ -173,29 +173,29 @@ impl<T: Real> Engine<T> {
         );
         let gp = valuedice::gp_value(&self.gnorm);
         let mut t = Terms {
-            dice_nonlinear: dice.nonlinear.to_f64(),
-            dice_linear: dice.linear.to_f64(),
-            dice_loss: (dice.nonlinear - dice.linear).to_f64(),
-            grad_penalty: gp.to_f64(),
+            dice_nonlinear: dice.nonlinear.as_f64(),
+            dice_linear: dice.linear.as_f64(),
+            dice_loss: (dice.nonlinear - dice.linear).as_f64(),
+            grad_penalty: gp.as_f64(),
             state_slope: (p.state_slope != 0.0).then(|| {
                 let sum = self.gss.iter().fold(T::lit(0.0), |acc, &x| acc + x);
-                (sum / T::lit(self.gss.len() as f64)).to_f64()
+                (sum / T::lit(self.gss.len() as f64)).as_f64()
             }),
             ..Terms::default()
         };
         let tg = |k: Option<usize>| k.map(|k| &self.gtv[k * self.batch..(k + 1) * self.batch]);
         let mu_d = tg(p.tgt.e).map_or(T::lit(0.0), sparsedice::mu_d);
         if let (Some(k), Some(te)) = (nb.ce, tg(p.tgt.e)) {
-            t.sd[0] = Some(sparsedice::hinge_value(g(k), |i| te[i]).to_f64());
+            t.sd[0] = Some(sparsedice::hinge_value(g(k), |i| te[i]).as_f64());
         }
         if let (Some(k), Some(tr)) = (nb.cr, tg(p.tgt.r)) {
-            t.sd[1] = Some(sparsedice::hinge_value(g(k), |i| tr[i]).to_f64());
+            t.sd[1] = Some(sparsedice::hinge_value(g(k), |i| tr[i]).as_f64());
         }
         if let Some(k) = nb.re {
-            t.sd[2] = Some(sparsedice::hinge_value(g(k), |_| mu_d).to_f64());
+            t.sd[2] = Some(sparsedice::hinge_value(g(k), |_| mu_d).as_f64());
         }
         if p.on(Term::ExpertMean) {
-            t.sd[3] = Some(sparsedice::square_value(g(nb.e), |_| mu_d).to_f64());
+            t.sd[3] = Some(sparsedice::square_value(g(nb.e), |_| mu_d).as_f64());
         }
         if let Some(tn) = tg(p.tgt.next) {
             let gamma = p.gamma;
@@ -203,14 +203,14 @@ impl<T: Real> Engine<T> {
                 sparsedice::square_value(g(nb.r), |i| {
                     sparsedice::bellman_target(mu_d, tn[i], gamma)
                 })
-                .to_f64(),
+                .as_f64(),
             );
         }
         if p.on(Term::Bc) {
-            t.sd[5] = Some(sparsedice::imitation_value(&self.gbc, inp.expert_a, p.act).to_f64());
+            t.sd[5] = Some(sparsedice::imitation_value(&self.gbc, inp.expert_a, p.act).as_f64());
         }
         if p.on(Term::SelfImitation) {
-            t.sd[6] = Some(sparsedice::imitation_value(&self.gsi, inp.rb_a, p.act).to_f64());
+            t.sd[6] = Some(sparsedice::imitation_value(&self.gsi, inp.rb_a, p.act).as_f64());
         }
         self.globals = Globals {
             dice,
@@ -240,7 +240,7 @@ impl<T: Real> Engine<T> {
             &mut self.parts,
             |i, sh| sh.backward(plan, nets, inp, &gl, co, (i, last + 1)),
         );
-        terms.orth_reg = self.parts.iter().fold(T::lit(0.0), |s, &x| s + x).to_f64();
+        terms.orth_reg = self.parts.iter().fold(T::lit(0.0), |s, &x| s + x).as_f64();
         let mut clock = Clock::start();
         g_nu.data.copy_from_slice(&self.shards[0].g_nu.data);
         g_pi.data.copy_from_slice(&self.shards[0].g_pi.data);

@@ -143,7 +143,7 @@ impl<T: Real> Mlp<T> {
         Mlp {
             dims: self.dims,
             out_bias: self.out_bias,
-            data: self.data.iter().map(|&x| U::lit(x.to_f64())).collect(),
+            data: self.data.iter().map(|&x| U::lit(x.as_f64())).collect(),
         }
     }
 

@@ -3,91 +3,49 @@
 
 use std::fmt::Debug;
 
-/// A real scalar usable by faer's matmul and by our elementwise code.
+/// A real scalar usable by faer's matmul and by our elementwise code: num-traits' `Float`
+/// (exp, ln, tanh, sqrt, max, …) plus the three things it lacks.
 pub trait Real:
-    faer::traits::RealField
-    + std::ops::Neg<Output = Self>
-    + Copy
-    + Default
-    + Debug
-    + Send
-    + Sync
-    + PartialOrd
-    + 'static
+    faer::traits::RealField + num_traits::Float + Default + Debug + Send + Sync + 'static
 {
     /// Converts a literal or an f64 hyper-parameter.
     fn lit(x: f64) -> Self;
-    fn to_f64(self) -> f64;
-    fn exp(self) -> Self;
-    fn ln(self) -> Self;
-    fn tanh(self) -> Self;
+    /// The value as an f64 (exact for f32).
+    fn as_f64(self) -> f64;
     /// `tanh` for wide element-wise passes: a vectorisable rational approximation in f32
     /// (within 5e-7 of `tanh`), the exact `tanh` in f64 (the gradient checks).
     fn tanh_fast(self) -> Self;
-    fn atanh(self) -> Self;
-    fn sqrt(self) -> Self;
-    fn powi(self, n: i32) -> Self;
-    fn is_finite(self) -> bool;
-    fn max(self, other: Self) -> Self;
-    fn min(self, other: Self) -> Self;
 }
 
-macro_rules! impl_real {
-    ($t:ty, $fast:expr) => {
-        impl Real for $t {
-            #[inline(always)]
-            fn lit(x: f64) -> Self {
-                x as $t
-            }
-            #[inline(always)]
-            fn to_f64(self) -> f64 {
-                self as f64
-            }
-            #[inline(always)]
-            fn exp(self) -> Self {
-                <$t>::exp(self)
-            }
-            #[inline(always)]
-            fn ln(self) -> Self {
-                <$t>::ln(self)
-            }
-            #[inline(always)]
-            fn tanh(self) -> Self {
-                <$t>::tanh(self)
-            }
-            #[inline(always)]
-            fn tanh_fast(self) -> Self {
-                $fast(self)
-            }
-            #[inline(always)]
-            fn atanh(self) -> Self {
-                <$t>::atanh(self)
-            }
-            #[inline(always)]
-            fn sqrt(self) -> Self {
-                <$t>::sqrt(self)
-            }
-            #[inline(always)]
-            fn powi(self, n: i32) -> Self {
-                <$t>::powi(self, n)
-            }
-            #[inline(always)]
-            fn is_finite(self) -> bool {
-                <$t>::is_finite(self)
-            }
-            #[inline(always)]
-            fn max(self, other: Self) -> Self {
-                <$t>::max(self, other)
-            }
-            #[inline(always)]
-            fn min(self, other: Self) -> Self {
-                <$t>::min(self, other)
-            }
-        }
-    };
+impl Real for f32 {
+    #[inline(always)]
+    fn lit(x: f64) -> Self {
+        x as f32
+    }
+    #[inline(always)]
+    fn as_f64(self) -> f64 {
+        f64::from(self)
+    }
+    #[inline(always)]
+    fn tanh_fast(self) -> Self {
+        tanh_rational(self)
+    }
 }
-impl_real!(f32, tanh_rational);
-impl_real!(f64, f64::tanh);
+
+impl Real for f64 {
+    #[inline(always)]
+    fn lit(x: f64) -> Self {
+        x
+    }
+    #[inline(always)]
+    fn as_f64(self) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn tanh_fast(self) -> Self {
+        self.tanh()
+    }
+}
 
 /// Eigen's float `tanh`: `x·P(x²)/Q(x²)` on `[−7.9, 7.9]` (±1 to f32 precision beyond),
 /// no branches or calls, so loops over it vectorise.

@@ -15,6 +15,9 @@
 //! set: {num_trajectories: 10}              # every run
 //! axes:                                    # the grid: the product, in this order, × seeds
 //!   env: [hopper, halfcheetah]             # a list: values without overrides
+//!   method:
+//!     valuedice: {}
+//!     recommended: {config: "configs/{env}.yaml"}  # its own template; the rest overrides
 //!   sampler:
 //!     p20: {sampler.t: 20}
 //!     p100: {sampler.t: 100}
@@ -25,10 +28,12 @@
 //!     seeds: [0, 1, 2]
 //!     set: {learner.hidden: 64}
 //!     axes: {env: [hopper]}                # a subset of an axis, or per-value overrides
+//!     exclude: [{env: hopper, method: recommended}]  # combinations left out (all must match)
 //!   paper: {seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]}
 //! ```
 //! Overrides apply in the order experiment `set`, scale `set`, axis values (in axis order),
-//! then the scale's per-value overrides.
+//! then the scale's per-value overrides. `exclude` may also stand at the top level (every
+//! scale); a left-out combination is an empty cell of the figure.
 
 use crate::config::Config;
 use crate::error::{Result, TrainError};
@@ -68,6 +73,8 @@ struct File {
     labels: BTreeMap<String, String>,
     figure: FigureFile,
     scales: Mapping,
+    #[serde(default)]
+    exclude: Vec<Mapping>,
 }
 
 #[derive(Deserialize)]
@@ -94,6 +101,8 @@ struct ScaleFile {
     set: Mapping,
     #[serde(default)]
     axes: Mapping,
+    #[serde(default)]
+    exclude: Vec<Mapping>,
 }
 
 /// One axis of the grid: its name and its values in order, each with its overrides.
@@ -119,6 +128,11 @@ pub struct Experiment {
     pub sets: Vec<String>,
     /// The axes restricted to the scale, with the scale's per-value overrides appended.
     pub axes: Vec<Axis>,
+    /// `(axis, value, template)`: the values whose runs take another config template.
+    pub value_configs: Vec<(String, String, String)>,
+    /// Combinations left out (the file's `exclude`, then the scale's): each a set of
+    /// `(axis, value)` that a combination must all match to be left out.
+    pub exclude: Vec<Vec<(String, String)>>,
     pub labels: BTreeMap<String, String>,
     pub seeds: Vec<u64>,
     pub x: String,
@@ -192,11 +206,14 @@ fn overrides(map: &Mapping, bad: &dyn Fn(String) -> TrainError, at: &str) -> Res
     Ok(out)
 }
 
-/// An axis's values: a list of names, or a mapping of names to override mappings.
+/// An axis's values: a list of names, or a mapping of names to override mappings. A value's
+/// `config:` (another config template for its runs) goes to `configs` as `(value, template)`
+/// where that is given, and is refused where it is not (a scale's per-value overrides).
 fn axis_values(
     v: &Yaml,
     bad: &dyn Fn(String) -> TrainError,
     at: &str,
+    mut configs: Option<&mut Vec<(String, String)>>,
 ) -> Result<Vec<(String, Vec<String>)>> {
     let mut out: Vec<(String, Vec<String>)> = Vec::new();
     let mut push = |name: &Yaml, sets: Vec<String>| -> Result<()> {
@@ -230,7 +247,21 @@ fn axis_values(
             for (n, sets) in m {
                 let sets = match sets {
                     Yaml::Null => Vec::new(),
-                    Yaml::Mapping(s) => overrides(s, bad, &format!("{at}.{}", yaml_key(n)))?,
+                    Yaml::Mapping(s) => {
+                        let here = format!("{at}.{}", yaml_key(n));
+                        let mut s = s.clone();
+                        if let Some(t) = s.remove("config") {
+                            let (Some(configs), Yaml::String(t)) = (configs.as_deref_mut(), t)
+                            else {
+                                return Err(bad(format!(
+                                    "{here}.config: a value's config template is a string, \
+                                     given in the file's `axes` (not a scale's)"
+                                )));
+                            };
+                            configs.push((yaml_key(n), t));
+                        }
+                        overrides(&s, bad, &here)?
+                    }
                     other => {
                         return Err(bad(format!(
                             "{at}.{}: expected a mapping of overrides, got {other:?}",
@@ -278,35 +309,44 @@ impl Experiment {
             )));
         }
         let mut axes = Vec::new();
+        let mut value_configs = Vec::new();
         for (k, v) in &f.axes {
             let name = yaml_key(k);
             if !safe_name(&name) {
                 return Err(bad(format!("axis `{name}`: not a valid name")));
             }
+            let mut configs = Vec::new();
             axes.push(Axis {
-                values: axis_values(v, &bad, &format!("axes.{name}"))?,
-                name,
+                values: axis_values(v, &bad, &format!("axes.{name}"), Some(&mut configs))?,
+                name: name.clone(),
             });
+            value_configs.extend(configs.into_iter().map(|(v, t)| (name.clone(), v, t)));
         }
         if axes.is_empty() {
             return Err(bad("`axes` is empty: an empty grid runs nothing".into()));
         }
         let axis_names: Vec<String> = axes.iter().map(|a| a.name.clone()).collect();
-        // The config template names only axes.
-        let mut rest = f.config.as_str();
-        while let Some(i) = rest.find('{') {
-            let Some(j) = rest[i..].find('}') else {
-                return Err(bad(format!("`config: {}`: unclosed `{{`", f.config)));
-            };
-            let name = &rest[i + 1..i + j];
-            if !axis_names.iter().any(|a| a == name) {
-                return Err(bad(format!(
-                    "`config: {}`: `{{{name}}}` is not an axis (axes: {})",
-                    f.config,
-                    axis_names.join(", ")
-                )));
+        // The config templates name only axes.
+        let templates = std::iter::once(("config".to_string(), &f.config)).chain(
+            value_configs
+                .iter()
+                .map(|(a, v, t)| (format!("axes.{a}.{v}.config"), t)),
+        );
+        for (at, template) in templates {
+            let mut rest = template.as_str();
+            while let Some(i) = rest.find('{') {
+                let Some(j) = rest[i..].find('}') else {
+                    return Err(bad(format!("`{at}: {template}`: unclosed `{{`")));
+                };
+                let name = &rest[i + 1..i + j];
+                if !axis_names.iter().any(|a| a == name) {
+                    return Err(bad(format!(
+                        "`{at}: {template}`: `{{{name}}}` is not an axis (axes: {})",
+                        axis_names.join(", ")
+                    )));
+                }
+                rest = &rest[i + j + 1..];
             }
-            rest = &rest[i + j + 1..];
         }
         // The figure's layout names distinct axes.
         let fig = &f.figure;
@@ -376,7 +416,7 @@ impl Experiment {
                     axis_names.join(", ")
                 )));
             };
-            let pick = axis_values(v, &bad, &at)?;
+            let pick = axis_values(v, &bad, &at, None)?;
             let mut values = Vec::with_capacity(pick.len());
             for (value, extra) in pick {
                 let Some((_, sets)) = axis.values.iter().find(|(n, _)| *n == value) else {
@@ -390,6 +430,39 @@ impl Experiment {
             }
             axis.values = values;
         }
+        // Left-out combinations: each names values of the scale's axes.
+        let mut exclude = Vec::new();
+        for (at, list) in [
+            ("exclude".to_string(), &f.exclude),
+            (format!("scales.{scale}.exclude"), &s.exclude),
+        ] {
+            for (i, m) in list.iter().enumerate() {
+                let at = format!("{at}[{i}]");
+                if m.is_empty() {
+                    return Err(bad(format!("{at}: empty (it would leave out every run)")));
+                }
+                let mut pairs = Vec::with_capacity(m.len());
+                for (k, v) in m {
+                    let (name, value) = (yaml_key(k), yaml_key(v));
+                    let Some(axis) = axes.iter().find(|a| a.name == name) else {
+                        return Err(bad(format!(
+                            "{at}: `{name}` is not an axis (axes: {})",
+                            axis_names.join(", ")
+                        )));
+                    };
+                    if !axis.values.iter().any(|(n, _)| *n == value) {
+                        let known: Vec<&str> =
+                            axis.values.iter().map(|(n, _)| n.as_str()).collect();
+                        return Err(bad(format!(
+                            "{at}: `{value}` is not a value of axis `{name}` at scale `{scale}` ({})",
+                            known.join(", ")
+                        )));
+                    }
+                    pairs.push((name, value));
+                }
+                exclude.push(pairs);
+            }
+        }
         // Axes the figure does not lay out must hold one value, or the figure cannot show them.
         for a in &axes {
             if !used.contains(&a.name) && a.values.len() != 1 {
@@ -402,7 +475,7 @@ impl Experiment {
         }
         let mut sets = overrides(&f.set, &bad, "set")?;
         sets.extend(overrides(&s.set, &bad, &format!("scales.{scale}.set"))?);
-        Ok(Experiment {
+        let exp = Experiment {
             path: path.to_path_buf(),
             name: f.experiment,
             scale: scale.to_string(),
@@ -412,6 +485,8 @@ impl Experiment {
             expert_return: f.expert_return,
             sets,
             axes,
+            value_configs,
+            exclude,
             labels: f.labels,
             seeds: s.seeds,
             x: fig.x.clone(),
@@ -419,7 +494,13 @@ impl Experiment {
             cols: fig.cols.clone(),
             series: fig.series.clone(),
             scales,
-        })
+        };
+        if exp.is_empty() {
+            return Err(bad(format!(
+                "`exclude` leaves out every combination at scale `{scale}`: an empty grid runs nothing"
+            )));
+        }
+        Ok(exp)
     }
 
     /// The grid's combinations in order: per combination, `(axis, value, overrides)`.
@@ -437,12 +518,18 @@ impl Experiment {
                 })
                 .collect();
         }
+        combos.retain(|c| {
+            !self.exclude.iter().any(|ex| {
+                ex.iter()
+                    .all(|(a, v)| c.iter().any(|(ca, cv, _)| ca == a && cv == v))
+            })
+        });
         combos
     }
 
-    /// Number of runs (combinations × seeds).
+    /// Number of runs (combinations left after `exclude`, × seeds).
     pub fn len(&self) -> usize {
-        self.axes.iter().map(|a| a.values.len()).product::<usize>() * self.seeds.len()
+        self.combinations().len() * self.seeds.len()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -454,7 +541,23 @@ impl Experiment {
     pub fn runs(&self) -> Result<Vec<PlannedRun>> {
         let mut out = Vec::with_capacity(self.len());
         for combo in self.combinations() {
-            let mut config = self.config.clone();
+            let mut templates = self
+                .value_configs
+                .iter()
+                .filter(|(a, v, _)| combo.iter().any(|(ca, cv, _)| ca == a && cv == v));
+            let mut config = match (templates.next(), templates.next()) {
+                (Some((_, _, t)), None) => t.clone(),
+                (None, _) => self.config.clone(),
+                (Some((a1, v1, _)), Some((a2, v2, _))) => {
+                    return Err(TrainError::Config {
+                        path: self.path.display().to_string(),
+                        message: format!(
+                            "`{a1}: {v1}` and `{a2}: {v2}` both give a config template; \
+                             exclude their combination or keep one"
+                        ),
+                    });
+                }
+            };
             for (axis, value, _) in &combo {
                 config = config.replace(&format!("{{{axis}}}"), value);
             }
@@ -537,6 +640,73 @@ pub struct PlannedRun {
     pub cfg: Config,
 }
 
+/// How a stored or run config stands against the experiment's `cfg`: `None` when it is the
+/// same run (the keys that do not change training aside), else what differs.
+fn difference(yaml_path: &Path, cfg: &Config) -> Result<Option<String>> {
+    let text = std::fs::read_to_string(yaml_path).map_err(|e| TrainError::io(yaml_path, e))?;
+    if let Some(diff) = crate::rundir::config_difference(&text, cfg)? {
+        return Ok(Some(diff));
+    }
+    let saved = Config::from_yaml(&text, &yaml_path.display().to_string())?;
+    Ok((saved.max_env_steps != cfg.max_env_steps).then(|| {
+        format!(
+            "`max_env_steps`: {} against the experiment's {}",
+            saved.max_env_steps, cfg.max_env_steps
+        )
+    }))
+}
+
+/// Checks the run stored under `dest` against `cfg`: `Ok(true)` when it is the same config,
+/// `Ok(false)` when nothing is stored or the stored run is a shorter one that this run extends,
+/// an error when it is another config under the same name.
+fn check_stored(dest: &Path, cfg: &Config) -> Result<bool> {
+    let stored = dest.join("config.yaml");
+    if !stored.is_file() {
+        return Ok(false);
+    }
+    let Some(diff) = difference(&stored, cfg)? else {
+        return Ok(true);
+    };
+    let text = std::fs::read_to_string(&stored).map_err(|e| TrainError::io(&stored, e))?;
+    let shorter = Config::from_yaml(&text, "<stored config>")
+        .is_ok_and(|c| c.max_env_steps < cfg.max_env_steps)
+        && crate::rundir::config_difference(&text, cfg)?.is_none();
+    if shorter {
+        return Ok(false);
+    }
+    Err(TrainError::RunDir {
+        path: dest.to_path_buf(),
+        message: format!(
+            "holds a run of a different config under the same name ({diff}); \
+             rename the experiment or its values, or remove the stored run"
+        ),
+    })
+}
+
+/// The env step of run `name` in the results store, when the store holds it finished with
+/// the experiment's config `cfg` (a fresh checkout then has nothing to rerun); `None` when it
+/// is not stored, not finished, or a shorter run that `cfg` extends. A stored run of another
+/// config under the same name is an error, before anything runs.
+pub fn stored_run(
+    exp: &Experiment,
+    results: &Path,
+    name: &str,
+    cfg: &Config,
+) -> Result<Option<u64>> {
+    let dest = exp.dir(results).join(name);
+    if !check_stored(&dest, cfg)? {
+        return Ok(None);
+    }
+    let dir = RunDir { path: dest };
+    let status = dir.read_json("status.json")?;
+    let step = status.as_ref().and_then(|s| {
+        (s["state"].as_str() == Some("complete"))
+            .then(|| s["env_step"].as_u64())
+            .flatten()
+    });
+    Ok(step.filter(|&t| t >= cfg.max_env_steps))
+}
+
 /// Copies a finished run (`run_dir`, config `cfg`) into the results store at
 /// `<results>/<experiment>/<scale>/<run name>/` with its `run.json`, and writes the
 /// experiment's `figure.json` beside it. Refuses to overwrite a stored run of a different
@@ -555,43 +725,13 @@ pub fn publish(
     let dest = exp.dir(results).join(&name);
     // The run directory must hold this experiment's run, and the store a run of the same
     // config (or a shorter one that this run extends).
-    let differs = |yaml_path: &Path| -> Result<Option<String>> {
-        let text = std::fs::read_to_string(yaml_path).map_err(|e| TrainError::io(yaml_path, e))?;
-        if let Some(diff) = crate::rundir::config_difference(&text, cfg)? {
-            return Ok(Some(diff));
-        }
-        let saved = Config::from_yaml(&text, &yaml_path.display().to_string())?;
-        Ok((saved.max_env_steps != cfg.max_env_steps).then(|| {
-            format!(
-                "`max_env_steps`: {} against the experiment's {}",
-                saved.max_env_steps, cfg.max_env_steps
-            )
-        }))
-    };
-    if let Some(diff) = differs(&run_dir.join("config.yaml"))? {
+    if let Some(diff) = difference(&run_dir.join("config.yaml"), cfg)? {
         return Err(TrainError::RunDir {
             path: run_dir.to_path_buf(),
             message: format!("is not the experiment's run ({diff})"),
         });
     }
-    let stored = dest.join("config.yaml");
-    if stored.is_file()
-        && let Some(diff) = differs(&stored)?
-    {
-        let text = std::fs::read_to_string(&stored).map_err(|e| TrainError::io(&stored, e))?;
-        let shorter = Config::from_yaml(&text, "<stored config>")
-            .is_ok_and(|c| c.max_env_steps < cfg.max_env_steps)
-            && crate::rundir::config_difference(&text, cfg)?.is_none();
-        if !shorter {
-            return Err(TrainError::RunDir {
-                path: dest,
-                message: format!(
-                    "holds a run of a different config under the same name ({diff}); \
-                     rename the experiment or its values, or remove the stored run"
-                ),
-            });
-        }
-    }
+    check_stored(&dest, cfg)?;
     let mut changed = false;
     let mut put = |file: &str, bytes: &[u8]| -> Result<()> {
         let path = dest.join(file);
@@ -741,6 +881,32 @@ mod tests {
                 experiment(seeds).replace("p5: {", "'a/b': {"),
                 "value name `a/b`",
             ),
+            (
+                experiment(&format!("{seeds}exclude: [{{sampler: p9}}]\n")),
+                "exclude[0]: `p9` is not a value of axis `sampler`",
+            ),
+            (
+                experiment(&format!("{seeds}exclude: [{{colour: p5}}]\n")),
+                "exclude[0]: `colour` is not an axis",
+            ),
+            (
+                experiment(&format!("{seeds}exclude: [{{}}]\n")),
+                "exclude[0]: empty",
+            ),
+            (
+                experiment("scales:\n  reduced: {seeds: [0], exclude: [{method: bc}]}\n"),
+                "leaves out every combination",
+            ),
+            (
+                experiment(seeds).replace("p7: {sampler.t: 7}", "p7: {config: '{colour}.yaml'}"),
+                "`axes.sampler.p7.config: {colour}.yaml`: `{colour}` is not an axis",
+            ),
+            (
+                experiment(
+                    "scales:\n  reduced: {seeds: [0], axes: {sampler: {p7: {config: x.yaml}}}}\n",
+                ),
+                "scales.reduced.axes.sampler.p7.config",
+            ),
         ];
         for (text, want) in cases {
             let path = write(tmp.path(), "bad.yaml", &text);
@@ -748,6 +914,66 @@ mod tests {
             assert!(e.contains(want), "want `{want}` in: {e}\n{text}");
             assert!(e.contains("bad.yaml"), "{e}");
         }
+    }
+
+    #[test]
+    fn exclude_leaves_out_combinations_and_a_value_can_take_its_own_config() {
+        let tmp = tempfile::tempdir().unwrap();
+        let root = tmp.path();
+        std::fs::create_dir_all(root.join("other")).unwrap();
+        write(
+            &root.join("other"),
+            "base-bc.yaml",
+            &BASE.replace("t: 20", "t: 3"),
+        );
+        let text = experiment(
+            root,
+            "scales:\n  reduced: {seeds: [0, 1], exclude: [{sampler: p7}]}\n",
+        )
+        .replace(
+            "sampler:\n    p5:",
+            &format!(
+                "sampler:\n    p3: {{config: '{}/other/base-{{method}}.yaml'}}\n    p5:",
+                root.display()
+            ),
+        );
+        let path = write(root, "t1.yaml", &text);
+        let exp = Experiment::load(&path, None).unwrap();
+        let runs = exp.runs().unwrap();
+        let names: Vec<&str> = runs.iter().map(|r| r.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "cfgs-bc-p3-s0",
+                "cfgs-bc-p3-s1",
+                "cfgs-bc-p5-s0",
+                "cfgs-bc-p5-s1"
+            ]
+        );
+        assert_eq!(exp.len(), 4);
+        // p3's runs train the other config (its sampler.t is 3), p5's the template's.
+        assert_eq!(runs[0].config, root.join("other/base-bc.yaml"));
+        assert!(matches!(
+            runs[0].cfg.sampler,
+            demos::Sampler::Periodic { t: 3, .. }
+        ));
+        assert!(matches!(
+            runs[2].cfg.sampler,
+            demos::Sampler::Periodic { t: 5, .. }
+        ));
+        assert!(runs[2].config.ends_with("cfgs/base-bc.yaml"));
+        // The figure still lays out every value of the axis (a left-out cell is empty).
+        assert_eq!(
+            exp.figure_json()["axes"]["sampler"],
+            json!(["p3", "p5", "p7"])
+        );
+        // An exclusion must match every pair it names.
+        let text = text.replace(
+            "exclude: [{sampler: p7}]",
+            "exclude: [{sampler: p7, method: bc}, {sampler: p5, dir: cfgs}]",
+        );
+        let exp = Experiment::load(&write(root, "t1.yaml", &text), None).unwrap();
+        assert_eq!(exp.len(), 2);
     }
 
     #[test]

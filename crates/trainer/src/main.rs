@@ -404,7 +404,17 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
             ),
         });
     }
-    let jobs = trainer::sweep::jobs(&spec)?;
+    let mut jobs = trainer::sweep::jobs(&spec)?;
+    if let (Some(exp), Some(results)) = (&experiment, &a.results) {
+        let n = trainer::sweep::mark_stored(exp, &mut jobs, results)?;
+        if n > 0 {
+            eprintln!(
+                "sweep: {n} of {} runs are finished in {}: not rerun",
+                jobs.len(),
+                exp.dir(results).display()
+            );
+        }
+    }
     let publish = |jobs: &[trainer::sweep::Job]| -> Result<(), TrainError> {
         if let (Some(exp), Some(results)) = (&experiment, &a.results) {
             let n = trainer::sweep::publish_done(exp, jobs, results)?;
@@ -428,6 +438,12 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
         return Ok(exit_code::OK);
     }
     if let Some(i) = a.index {
+        if let Some(job) = jobs.get(i)
+            && job.stored.is_some()
+        {
+            eprintln!("sweep: run {i} is finished in the results store; nothing to do");
+            return Ok(exit_code::OK);
+        }
         let code = run_index(&jobs, i)?;
         if code == exit_code::OK
             && let Some(job) = jobs.get(i)
@@ -464,7 +480,13 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
     let parallel = a.jobs.unwrap_or(1);
     trainer::signals::install();
     eprintln!("sweep: {} runs, {parallel} at a time", jobs.len());
-    let codes = trainer::sweep::run(&program, &jobs, parallel);
+    // Each run goes into the results store as it finishes: a sweep cut short keeps them.
+    let finished = |job: &trainer::sweep::Job| {
+        if let Err(e) = publish(std::slice::from_ref(job)) {
+            eprintln!("sweep: {e}");
+        }
+    };
+    let codes = trainer::sweep::run(&program, &jobs, parallel, &finished);
     let mut runs = Vec::new();
     let mut failed = 0;
     for (j, code) in jobs.iter().zip(&codes) {
@@ -477,7 +499,13 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
                 j.log().display()
             );
         }
-        if let Ok(s) = trainer::summary::summarize(&j.run_dir, a.last) {
+        let dir = match (&experiment, &a.results, j.stored) {
+            (Some(exp), Some(results), Some(_)) => exp
+                .dir(results)
+                .join(j.run_dir.file_name().unwrap_or_default()),
+            _ => j.run_dir.clone(),
+        };
+        if let Ok(s) = trainer::summary::summarize(&dir, a.last) {
             runs.push(s);
         }
     }

@@ -48,7 +48,7 @@ impl RunDir {
         }
     }
 
-    /// Remove the temporary files a killed writer left (`.<name>.tmp-<pid>`), here and in
+    /// Remove the temporary files a killed writer left (`.<name>.tmp-<random>`), here and in
     /// `policies/`. Call it only while holding the run's [`crate::lock::RunLock`] (no other
     /// writer can be mid-write).
     pub fn remove_stale_temps(&self) -> Result<()> {

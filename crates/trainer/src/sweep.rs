@@ -51,6 +51,9 @@ pub struct Job {
     pub cfg: Config,
     /// Its place in an experiment (sweeps of experiment files only).
     pub labels: Option<crate::experiment::RunLabels>,
+    /// The env step of its finished copy in the results store (`--results`, see
+    /// [`mark_stored`]): such a run is done wherever its run directory is.
+    pub stored: Option<u64>,
 }
 
 impl Job {
@@ -250,6 +253,7 @@ fn experiment_jobs(spec: &SweepSpec, exp: &Experiment) -> Result<Vec<Job>> {
             args,
             cfg,
             labels: Some(run.labels),
+            stored: None,
         });
     }
     Ok(jobs)
@@ -331,10 +335,28 @@ pub fn jobs(spec: &SweepSpec) -> Result<Vec<Job>> {
                 args,
                 cfg: cfg.clone(),
                 labels: None,
+                stored: None,
             });
         }
     }
     Ok(out)
+}
+
+/// `--results DIR`: marks the runs the store already holds finished, with the same config, as
+/// done (so a fresh checkout of the repository does not rerun its committed results); returns
+/// how many. A stored run of another config under a run's name is an error.
+pub fn mark_stored(exp: &Experiment, jobs: &mut [Job], results: &Path) -> Result<usize> {
+    let mut n = 0;
+    for job in jobs.iter_mut() {
+        let name = job
+            .run_dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        job.stored = crate::experiment::stored_run(exp, results, &name, &job.cfg)?;
+        n += usize::from(job.stored.is_some());
+    }
+    Ok(n)
 }
 
 /// `--results DIR`: copies every finished run of an experiment's sweep into the results store
@@ -344,7 +366,8 @@ pub fn publish_done(exp: &Experiment, jobs: &[Job], results: &Path) -> Result<us
     let mut changed = 0;
     for job in jobs {
         let Some(labels) = &job.labels else { continue };
-        if matches!(run_state(job), RunState::Done { .. })
+        if job.stored.is_none()
+            && matches!(run_state(job), RunState::Done { .. })
             && crate::experiment::publish(exp, results, &job.run_dir, &job.cfg, labels)?
         {
             changed += 1;
@@ -353,12 +376,24 @@ pub fn publish_done(exp: &Experiment, jobs: &[Job], results: &Path) -> Result<us
     Ok(changed)
 }
 
-/// Runs `jobs` with `program` (the `trainer` binary), `parallel` at a time; returns each job's
-/// exit code in job order (`None`: it could not be started, or was never started because of a
-/// stop signal).
-pub fn run(program: &Path, jobs: &[Job], parallel: usize) -> Vec<Option<i32>> {
-    let queue = Mutex::new((0..jobs.len()).collect::<VecDeque<usize>>());
-    let codes = Mutex::new(vec![None; jobs.len()]);
+/// Runs `jobs` with `program` (the `trainer` binary), `parallel` at a time, and calls `finished`
+/// with each job that exits 0, as it does (so a sweep cut short keeps what it finished); returns
+/// each job's exit code in job order (`None`: it could not be started, or was never started
+/// because of a stop signal). Jobs already in the results store ([`Job::stored`]) are not
+/// started and count as exit code 0.
+pub fn run(
+    program: &Path,
+    jobs: &[Job],
+    parallel: usize,
+    finished: &(dyn Fn(&Job) + Sync),
+) -> Vec<Option<i32>> {
+    let codes: Vec<Option<i32>> = jobs
+        .iter()
+        .map(|j| j.stored.map(|_| exit_code::OK))
+        .collect();
+    let todo = (0..jobs.len()).filter(|&i| jobs[i].stored.is_none());
+    let queue = Mutex::new(todo.collect::<VecDeque<usize>>());
+    let codes = Mutex::new(codes);
     std::thread::scope(|s| {
         for _ in 0..parallel.clamp(1, jobs.len().max(1)) {
             s.spawn(|| {
@@ -370,6 +405,9 @@ pub fn run(program: &Path, jobs: &[Job], parallel: usize) -> Vec<Option<i32>> {
                         return;
                     };
                     let code = run_one(program, &jobs[i]);
+                    if code == Some(exit_code::OK) {
+                        finished(&jobs[i]);
+                    }
                     if let Ok(mut c) = codes.lock() {
                         c[i] = code;
                     }
@@ -532,8 +570,12 @@ fn modified(path: &Path) -> Option<SystemTime> {
     std::fs::metadata(path).and_then(|m| m.modified()).ok()
 }
 
-/// Reads where `job` stands from its run directory: `status.json`, the lock, `exit.json`.
+/// Reads where `job` stands from its run directory: `status.json`, the lock, `exit.json`
+/// (a job already in the results store is done).
 pub fn run_state(job: &Job) -> RunState {
+    if let Some(env_step) = job.stored {
+        return RunState::Done { env_step };
+    }
     let dir = RunDir {
         path: job.run_dir.clone(),
     };

@@ -1,6 +1,7 @@
 //! Experiment files end to end: every committed `experiments/*.yaml` resolves at every scale;
-//! a tiny experiment runs through `trainer sweep --results`, is skipped when rerun, and the
-//! store refuses a run of another config under the same name; `--dry-run` prints an estimate.
+//! a tiny experiment runs through `trainer sweep --results`, is skipped when rerun and, from a
+//! fresh checkout, not rerun from the store; the store refuses a run of another config under the
+//! same name; `--dry-run` prints an estimate.
 
 mod support;
 use support::trainer_bin;
@@ -79,7 +80,17 @@ fn committed_experiments_resolve_at_every_scale() {
         &root,
         &["experiments/fig3.yaml", "--scale", "paper", "--list"],
     )));
-    assert_eq!(paper.len(), 4 * 5 * 2 * 10);
+    assert_eq!(paper.len(), 4 * 6 * 2 * 10);
+    // The recommended method's arm trains configs/<env>.yaml; the reduced scale leaves out
+    // HalfCheetah's two reference-size DAC arms.
+    let reduced = ok(&sweep(&root, &["experiments/fig3.yaml", "--list"]));
+    assert_eq!(listed(&reduced).len(), (6 * 2 + 4 * 2) * 3);
+    let rec = reduced
+        .lines()
+        .find(|l| l.contains("hopper-recommended-p20-s0"))
+        .unwrap();
+    assert!(rec.contains(" configs/hopper.yaml "), "{rec}");
+    assert!(!reduced.contains("halfcheetah-dac-"), "{reduced}");
 }
 
 #[test]
@@ -159,6 +170,28 @@ fn a_tiny_experiment_runs_into_the_results_store() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
+    // A fresh checkout (the store committed, no run directories): nothing is rerun, the
+    // estimate counts the stored runs as done, and the summary still lists them.
+    let fresh = [
+        exp_s,
+        "--scale",
+        "tiny",
+        "--results",
+        "store",
+        "--out-dir",
+        "fresh",
+    ];
+    let o = sweep(&dir, &fresh);
+    let out = ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("4 of 4 runs are finished in store"), "{err}");
+    assert!(!dir.join("fresh").exists(), "a stored run was rerun");
+    assert_eq!(out.matches("bc-t").count(), 4, "{out}");
+    let out = ok(&sweep(&dir, &[&fresh[..], &["--dry-run"]].concat()));
+    assert!(out.contains("estimate: 4 runs, 4 done, 0 to run"), "{out}");
+    let o = sweep(&dir, &[&fresh[..], &["--index", "2"]].concat());
+    ok(&o);
+    assert!(!dir.join("fresh").exists());
     // The store holds a run of another config under the same name: refused, naming it.
     let stored = store.join("bc-t5-s1/config.yaml");
     let text = std::fs::read_to_string(&stored).unwrap();
