@@ -2,7 +2,7 @@
 //! parameter gradients for ν and π) and of DAC's losses (§8), in plain f64, one small network call per block of rows and
 //! a per-layer backward, no stacking, sharding or fusion (feature `oracle`).
 //!
-//! This is what the fused engine (`engine.rs`, `shard.rs`) is tested against
+//! This is what the fused engine (`engine.rs`, `shard/`) is tested against
 //! (`tests/spec.rs`, at odd sizes, to ~1e-10 relative); the spec itself is checked against
 //! central finite differences there. Read it top to bottom: the networks, one row at a time
 //! (§1); a term's gradients from its per-row upstreams on ν's outputs (§2); then [`update`]:
