@@ -121,8 +121,33 @@ pub type Result<T, E = TrainError> = std::result::Result<T, E>;
 /// ENOSPC (no space left on the device), EDQUOT (quota exceeded) or EFBIG (past the file-size
 /// limit, RLIMIT_FSIZE, with SIGXFSZ ignored).
 pub fn is_out_of_space(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind;
+    // ENOSPC, EDQUOT and EFBIG, as std names them.
     matches!(
-        e.raw_os_error(),
-        Some(libc::ENOSPC | libc::EDQUOT | libc::EFBIG)
-    ) || e.kind() == std::io::ErrorKind::StorageFull
+        e.kind(),
+        ErrorKind::StorageFull | ErrorKind::QuotaExceeded | ErrorKind::FileTooLarge
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_out_of_space;
+    use std::io::Error;
+
+    #[test]
+    fn out_of_space_is_enospc_edquot_efbig_and_nothing_else() {
+        use rustix::io::Errno;
+        for e in [Errno::NOSPC, Errno::DQUOT, Errno::FBIG] {
+            assert!(
+                is_out_of_space(&Error::from_raw_os_error(e.raw_os_error())),
+                "{e}"
+            );
+        }
+        for e in [Errno::ACCESS, Errno::IO, Errno::NOENT, Errno::ROFS] {
+            assert!(
+                !is_out_of_space(&Error::from_raw_os_error(e.raw_os_error())),
+                "{e}"
+            );
+        }
+    }
 }

@@ -77,12 +77,12 @@ pub fn hit(point: &str, file: &Path) -> io::Result<()> {
         return Ok(());
     }
     if s.enospc {
-        return Err(io::Error::from_raw_os_error(libc::ENOSPC));
+        return Err(io::Error::from_raw_os_error(
+            rustix::io::Errno::NOSPC.raw_os_error(),
+        ));
     }
-    // SAFETY: kill(2) on our own pid; SIGKILL cannot be caught, so this does not return.
-    unsafe {
-        libc::kill(libc::getpid(), libc::SIGKILL);
-    }
+    // SIGKILL cannot be caught, so this does not return.
+    let _ = rustix::process::kill_process(rustix::process::getpid(), rustix::process::Signal::KILL);
     loop {
         std::thread::park();
     }

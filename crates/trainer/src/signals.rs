@@ -3,6 +3,7 @@
 //! Slurm sends before a time limit or a preemption (`--signal=B:TERM@secs`, and at the limit
 //! itself); SIGUSR1 is the other warning signal Slurm users pick.
 
+use signal_hook::consts::{SIGINT, SIGTERM, SIGUSR1};
 use std::sync::Once;
 use std::sync::atomic::{AtomicI32, Ordering};
 
@@ -14,7 +15,7 @@ static RECEIVED: AtomicI32 = AtomicI32::new(0);
 pub fn install() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
-        for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGUSR1] {
+        for sig in [SIGINT, SIGTERM, SIGUSR1] {
             // SAFETY: the action is async-signal-safe: one atomic swap, and `_exit` on a second
             // signal (the user insists; checkpoints are written atomically, so the previous one
             // stays valid).
@@ -48,9 +49,9 @@ pub fn clear() {
 /// Human name of a signal number.
 pub fn name(sig: i32) -> &'static str {
     match sig {
-        libc::SIGINT => "SIGINT",
-        libc::SIGTERM => "SIGTERM",
-        libc::SIGUSR1 => "SIGUSR1",
+        SIGINT => "SIGINT",
+        SIGTERM => "SIGTERM",
+        SIGUSR1 => "SIGUSR1",
         _ => "signal",
     }
 }

@@ -458,8 +458,12 @@ fn spawn_and_wait(program: &Path, job: &Job) -> Option<i32> {
             Err(_) => return None,
         }
         if !forwarded && crate::signals::pending().is_some() {
-            // SAFETY: plain kill(2) on our own child's pid.
-            unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+            if let Some(pid) = i32::try_from(child.id())
+                .ok()
+                .and_then(rustix::process::Pid::from_raw)
+            {
+                let _ = rustix::process::kill_process(pid, rustix::process::Signal::INT);
+            }
             forwarded = true;
         }
         std::thread::sleep(Duration::from_millis(100));
