@@ -861,7 +861,8 @@ fn fuzz_summary_inputs() {
 fn edited_checkpoint(edit: impl FnOnce(&mut Checkpoint)) -> String {
     let mut ck = Checkpoint::from_bytes(&checkpoint_seeds()[0], Path::new("seed.bin")).unwrap();
     edit(&mut ck);
-    let path = scratch("fuzz-regression").join("checkpoint.bin");
+    let dir = scratch("fuzz-regression");
+    let path = dir.join("checkpoint.bin");
     ck.save(&path).unwrap();
     match Checkpoint::load(&path) {
         Ok(_) => "loaded".into(),

@@ -391,7 +391,10 @@ pub fn run<I: AsRef<[u8]>>(
     report
 }
 
-/// Where a target's scratch files go.
-pub fn scratch_file(name: &str) -> PathBuf {
-    crate::scratch(&format!("fuzz-{name}")).join("input")
+/// Where a target's scratch files go: the file's path and its scratch directory (removed when
+/// dropped, so keep it while the file is in use).
+pub fn scratch_file(name: &str) -> (crate::Scratch, PathBuf) {
+    let dir = crate::scratch(&format!("fuzz-{name}"));
+    let file = dir.join("input");
+    (dir, file)
 }

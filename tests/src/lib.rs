@@ -8,7 +8,6 @@ use rand::{RngExt, SeedableRng};
 use rand_pcg::Pcg64;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 pub mod fuzz;
 
@@ -51,17 +50,41 @@ pub fn assert_run_dir_complete(run: &Path, what: &str) {
     }
 }
 
-/// A fresh, empty scratch directory unique to this test.
-pub fn scratch(name: &str) -> PathBuf {
-    static N: AtomicUsize = AtomicUsize::new(0);
-    let d = std::env::temp_dir().join(format!(
-        "sparsedice-test-{}-{}-{name}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::SeqCst)
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh, empty scratch directory unique to this test, under `std::env::temp_dir()`, removed
+/// with everything in it when dropped. It derefs to its path (`dir.join(..)`, `&dir` where a
+/// `&Path` is wanted), so `let dir = scratch("x");` keeps it for the whole test; a temporary
+/// (`scratch("x").join("f")`) is removed at the end of its statement.
+#[must_use = "the directory is removed when this is dropped"]
+pub struct Scratch(tempfile::TempDir);
+
+impl Scratch {
+    pub fn path(&self) -> &Path {
+        self.0.path()
+    }
+}
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        self.path()
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        self.path()
+    }
+}
+
+/// A fresh, empty scratch directory unique to this test (`sparsedice-test-<name>-<random>`),
+/// removed when the returned guard is dropped.
+pub fn scratch(name: &str) -> Scratch {
+    Scratch(
+        tempfile::Builder::new()
+            .prefix(&format!("sparsedice-test-{name}-"))
+            .tempdir()
+            .unwrap(),
+    )
 }
 
 /// Rows of a metrics CSV without the timing columns (the only ones allowed to differ).

@@ -348,8 +348,8 @@ mod tests {
 
     #[test]
     fn reads_metrics_and_names_bad_rows() {
-        let d = std::env::temp_dir().join(format!("plot-test-{}", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let d = tmp.path();
         let p = d.join("metrics.csv");
         std::fs::write(
             &p,
@@ -374,7 +374,6 @@ mod tests {
             load_series("nolabel", "update"),
             Err(PlotError::Spec(_))
         ));
-        std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]

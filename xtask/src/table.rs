@@ -182,8 +182,8 @@ mod tests {
 
     #[test]
     fn a_two_seed_row() {
-        let tmp = std::env::temp_dir().join(format!("xtask-table-{}", std::process::id()));
-        let (a, b) = (tmp.join("a"), tmp.join("b"));
+        let tmp = tempfile::tempdir().unwrap();
+        let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
         run(
             &a,
             &[
@@ -223,6 +223,5 @@ mod tests {
             load_row("nolabel", 1.0, 1),
             Err(PlotError::Spec(_))
         ));
-        std::fs::remove_dir_all(&tmp).unwrap();
     }
 }

@@ -14,7 +14,8 @@ fn fetches_validates_and_records_all_four() {
         })
         .collect();
     let server = Server::start(files.clone());
-    let dest = scratch("http-all");
+    let tmp = scratch("http-all");
+    let dest = tmp.path().to_path_buf();
     let opts = FetchOptions::new(Source::Url(server.base.clone()), &dest);
     let done = fetch(&opts).unwrap();
     assert_eq!(done.len(), 4);
@@ -59,7 +60,8 @@ fn one_env_and_a_base_url_without_trailing_slash() {
         "Hopper-v2.npz".to_string(),
         small_hopper(),
     )]));
-    let dest = scratch("http-one");
+    let tmp = scratch("http-one");
+    let dest = tmp.path().to_path_buf();
     let mut opts = FetchOptions::new(
         Source::Url(server.base.trim_end_matches('/').to_string()),
         &dest,

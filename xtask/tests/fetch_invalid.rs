@@ -4,11 +4,13 @@ use common::*;
 use std::collections::HashMap;
 use xtask::fetch::{FetchError, FetchOptions, Source, fetch};
 
-fn fetch_hopper(body: Vec<u8>, name: &str) -> (FetchError, std::path::PathBuf) {
+/// The error, the destination and its scratch directory (keep it while `dest` is used).
+fn fetch_hopper(body: Vec<u8>, name: &str) -> (FetchError, std::path::PathBuf, tempfile::TempDir) {
     let server = Server::start(HashMap::from([("Hopper-v2.npz".to_string(), body)]));
-    let mut opts = FetchOptions::new(Source::Url(server.base.clone()), &scratch(name));
+    let tmp = scratch(name);
+    let mut opts = FetchOptions::new(Source::Url(server.base.clone()), tmp.path());
     opts.envs = vec!["Hopper".into()];
-    (fetch(&opts).unwrap_err(), opts.dest)
+    (fetch(&opts).unwrap_err(), opts.dest, tmp)
 }
 
 #[test]
@@ -16,7 +18,7 @@ fn corrupted_file_is_rejected() {
     let mut bytes = small_hopper();
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0xff;
-    let (e, dest) = fetch_hopper(bytes, "corrupt");
+    let (e, dest, _tmp) = fetch_hopper(bytes, "corrupt");
     let msg = e.to_string();
     assert!(matches!(e, FetchError::Invalid { .. }), "{msg}");
     assert!(msg.contains("Hopper-v2.npz"), "{msg}");
@@ -34,7 +36,7 @@ fn corrupted_file_is_rejected() {
 #[test]
 fn truncated_file_is_rejected() {
     let bytes = small_hopper();
-    let (e, dest) = fetch_hopper(bytes[..bytes.len() - 100].to_vec(), "truncated");
+    let (e, dest, _tmp) = fetch_hopper(bytes[..bytes.len() - 100].to_vec(), "truncated");
     assert!(
         e.to_string().contains("not a readable npz (zip) archive"),
         "{e}"
@@ -45,7 +47,7 @@ fn truncated_file_is_rejected() {
 #[test]
 fn another_envs_file_is_rejected_with_its_dims() {
     let walker = std::fs::read(datasets_dir().join("Walker2d-v2.npz")).unwrap();
-    let (e, dest) = fetch_hopper(walker, "wrong-env");
+    let (e, dest, _tmp) = fetch_hopper(walker, "wrong-env");
     assert!(
         e.to_string()
             .contains("Hopper expects 11-dim states, the file has 17"),
@@ -57,7 +59,8 @@ fn another_envs_file_is_rejected_with_its_dims() {
 #[test]
 fn http_errors_and_unknown_envs() {
     let server = Server::start(HashMap::new());
-    let mut opts = FetchOptions::new(Source::Url(server.base.clone()), &scratch("404"));
+    let tmp = scratch("404");
+    let mut opts = FetchOptions::new(Source::Url(server.base.clone()), tmp.path());
     opts.envs = vec!["Ant".into()];
     let e = fetch(&opts).unwrap_err().to_string();
     assert!(

@@ -11,7 +11,8 @@ fn manifest_mismatch_is_detected_and_refetched() {
         "Hopper-v2.npz".to_string(),
         bytes.clone(),
     )]));
-    let mut opts = FetchOptions::new(Source::Url(server.base.clone()), &scratch("manifest"));
+    let tmp = scratch("manifest");
+    let mut opts = FetchOptions::new(Source::Url(server.base.clone()), tmp.path());
     opts.envs = vec!["Hopper".into()];
     fetch(&opts).unwrap();
     let file = opts.dest.join("Hopper-v2.npz");
@@ -22,7 +23,8 @@ fn manifest_mismatch_is_detected_and_refetched() {
     // replace the file with another valid file: only the hash can tell
     let other = {
         let all = demos::read_npz(&datasets_dir().join("Hopper-v2.npz"), &spec).unwrap();
-        let p = scratch("other").join("x.npz");
+        let tmp = scratch("other");
+        let p = tmp.path().join("x.npz");
         demos::write_npz(&p, &all[5..7]).unwrap();
         std::fs::read(p).unwrap()
     };

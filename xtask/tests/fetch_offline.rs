@@ -12,9 +12,10 @@ fn unreachable_server_fails_fast_with_the_mirror_hint() {
         .local_addr()
         .unwrap()
         .port();
+    let tmp = scratch("offline");
     let mut opts = FetchOptions::new(
         Source::parse(&format!("http://127.0.0.1:{port}/x/")),
-        &scratch("offline"),
+        tmp.path(),
     );
     opts.connect_timeout = Duration::from_secs(2);
     let t = Instant::now();
@@ -38,12 +39,11 @@ fn unreachable_server_fails_fast_with_the_mirror_hint() {
 
 #[test]
 fn directory_mirror_copies_with_validation() {
-    let mirror = scratch("mirror-dir");
+    let mirror_tmp = scratch("mirror-dir");
+    let mirror = mirror_tmp.path();
     std::fs::write(mirror.join("Hopper-v2.npz"), small_hopper()).unwrap();
-    let mut opts = FetchOptions::new(
-        Source::parse(mirror.to_str().unwrap()),
-        &scratch("from-dir"),
-    );
+    let tmp = scratch("from-dir");
+    let mut opts = FetchOptions::new(Source::parse(mirror.to_str().unwrap()), tmp.path());
     opts.envs = vec!["Hopper".into()];
     let done = fetch(&opts).unwrap();
     assert!(
@@ -78,9 +78,10 @@ fn https_is_compiled_in() {
             drop(s);
         }
     });
+    let tmp = scratch("tls");
     let mut opts = FetchOptions::new(
         Source::parse(&format!("https://127.0.0.1:{port}/")),
-        &scratch("tls"),
+        tmp.path(),
     );
     opts.envs = vec!["Hopper".into()];
     let e = fetch(&opts).unwrap_err().to_string();

@@ -4,20 +4,23 @@ use common::*;
 use std::collections::HashMap;
 use xtask::fetch::{FetchError, FetchOptions, Outcome, Source, fetch};
 
-fn setup(name: &str) -> (Server, Vec<u8>, FetchOptions) {
+/// The server, the file it serves, options fetching it, and the scratch directory of
+/// `opts.dest` (keep it while `opts` is used).
+fn setup(name: &str) -> (Server, Vec<u8>, FetchOptions, tempfile::TempDir) {
     let bytes = small_hopper();
     let server = Server::start(HashMap::from([(
         "Hopper-v2.npz".to_string(),
         bytes.clone(),
     )]));
-    let mut opts = FetchOptions::new(Source::Url(server.base.clone()), &scratch(name));
+    let tmp = scratch(name);
+    let mut opts = FetchOptions::new(Source::Url(server.base.clone()), tmp.path());
     opts.envs = vec!["Hopper".into()];
-    (server, bytes, opts)
+    (server, bytes, opts, tmp)
 }
 
 #[test]
 fn cut_off_transfer_resumes_within_one_call() {
-    let (server, bytes, opts) = setup("resume-auto");
+    let (server, bytes, opts, _tmp) = setup("resume-auto");
     let half = bytes.len() / 2;
     {
         let mut b = server.behaviour.lock().unwrap();
@@ -36,7 +39,7 @@ fn cut_off_transfer_resumes_within_one_call() {
 
 #[test]
 fn cut_off_transfer_resumes_on_the_next_run() {
-    let (server, bytes, mut opts) = setup("resume-rerun");
+    let (server, bytes, mut opts, _tmp) = setup("resume-rerun");
     opts.retries = 0;
     let cut = bytes.len() / 2 + 123;
     {
@@ -72,7 +75,7 @@ fn cut_off_transfer_resumes_on_the_next_run() {
 
 #[test]
 fn server_that_ignores_range_restarts_from_zero() {
-    let (server, bytes, opts) = setup("resume-ignored");
+    let (server, bytes, opts, _tmp) = setup("resume-ignored");
     std::fs::write(opts.dest.join("Hopper-v2.npz.part"), &bytes[..1000]).unwrap();
     server.behaviour.lock().unwrap().ignore_range = true;
     fetch(&opts).unwrap();
@@ -89,7 +92,7 @@ fn server_that_ignores_range_restarts_from_zero() {
 
 #[test]
 fn partial_file_longer_than_the_remote_one_starts_over() {
-    let (server, bytes, opts) = setup("resume-416");
+    let (server, bytes, opts, _tmp) = setup("resume-416");
     std::fs::write(
         opts.dest.join("Hopper-v2.npz.part"),
         vec![7u8; bytes.len() + 10],
@@ -108,7 +111,7 @@ fn partial_file_longer_than_the_remote_one_starts_over() {
 fn a_stale_prefix_that_does_not_validate_is_removed() {
     // garbage in the .part file is resumed onto (the server cannot know) but then fails
     // validation: the file is rejected and removed, and the next run fetches cleanly
-    let (_server, bytes, opts) = setup("resume-stale");
+    let (_server, bytes, opts, _tmp) = setup("resume-stale");
     std::fs::write(opts.dest.join("Hopper-v2.npz.part"), vec![0u8; 5000]).unwrap();
     let e = fetch(&opts).unwrap_err();
     assert!(matches!(e, FetchError::Invalid { .. }), "{e}");

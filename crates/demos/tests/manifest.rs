@@ -6,7 +6,8 @@ use demos::write_npz;
 
 #[test]
 fn sha256_of_known_content() {
-    let dir = scratch("sha");
+    let tmp = scratch("sha");
+    let dir = tmp.path();
     let p = dir.join("abc.txt");
     std::fs::write(&p, b"abc").unwrap();
     assert_eq!(
@@ -15,9 +16,11 @@ fn sha256_of_known_content() {
     );
 }
 
-fn recorded() -> (std::path::PathBuf, demos::EnvSpec, Entry) {
+/// A recorded file: its scratch directory (keep it while the file is used), path, spec, entry.
+fn recorded() -> (tempfile::TempDir, std::path::PathBuf, demos::EnvSpec, Entry) {
     let (trajs, spec) = small_set();
-    let dir = scratch("manifest");
+    let tmp = scratch("manifest");
+    let dir = tmp.path();
     let p = dir.join("Tiny-v2.npz");
     write_npz(&p, &trajs).unwrap();
     let entry = Entry {
@@ -28,13 +31,13 @@ fn recorded() -> (std::path::PathBuf, demos::EnvSpec, Entry) {
         trajectories: 3,
         examples: 11,
     };
-    manifest::record(&dir, "Tiny-v2.npz", entry.clone()).unwrap();
-    (p, spec, entry)
+    manifest::record(dir, "Tiny-v2.npz", entry.clone()).unwrap();
+    (tmp, p, spec, entry)
 }
 
 #[test]
 fn recorded_file_verifies_and_loads() {
-    let (p, spec, entry) = recorded();
+    let (_tmp, p, spec, entry) = recorded();
     assert_eq!(manifest::verify(&p).unwrap(), entry);
     let (trajs, sha) = manifest::load_verified(&p, &spec).unwrap();
     assert_eq!(trajs.len(), 3);
@@ -45,7 +48,7 @@ fn recorded_file_verifies_and_loads() {
 
 #[test]
 fn a_changed_file_is_refused() {
-    let (p, spec, entry) = recorded();
+    let (_tmp, p, spec, entry) = recorded();
     let mut bytes = std::fs::read(&p).unwrap();
     let last = bytes.len() - 1;
     bytes[last] ^= 1; // still maybe a readable file: only the hash can tell
@@ -58,7 +61,7 @@ fn a_changed_file_is_refused() {
 
 #[test]
 fn unknown_file_and_broken_manifest_are_errors() {
-    let (p, _, _) = recorded();
+    let (_tmp, p, _, _) = recorded();
     let dir = p.parent().unwrap();
     let other = dir.join("Other-v2.npz");
     std::fs::copy(&p, &other).unwrap();

@@ -23,7 +23,8 @@ fn with_states_header(version: u8, header: &str, data_len: Option<usize>) -> Res
     npy.extend_from_slice(header.as_bytes());
     npy.extend_from_slice(&data[..data_len.unwrap_or(data.len()).min(data.len())]);
     entries[0].1 = npy;
-    let p = scratch("npy").join("h.npz");
+    let tmp = scratch("npy");
+    let p = tmp.path().join("h.npz");
     write_entries(&p, &entries);
     read_npz(&p, &spec)
         .map(|t| t.len())
@@ -118,7 +119,8 @@ fn hostile_headers_are_errors_naming_the_array() {
     npy.extend_from_slice(&u32::MAX.to_le_bytes());
     npy.extend_from_slice(b"{'descr': '<f4'}");
     entries[0].1 = npy;
-    let p = scratch("npy-len").join("h.npz");
+    let tmp = scratch("npy-len");
+    let p = tmp.path().join("h.npz");
     write_entries(&p, &entries);
     let e = read_npz(&p, &spec).unwrap_err().to_string();
     assert!(

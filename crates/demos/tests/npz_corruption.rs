@@ -12,7 +12,8 @@ fn read(p: &Path, spec: &EnvSpec) -> Result<Vec<Trajectory>, String> {
 #[test]
 fn every_truncation_of_a_small_file_is_an_error_naming_it() {
     let (trajs, spec) = small_set();
-    let dir = scratch("trunc-small");
+    let tmp = scratch("trunc-small");
+    let dir = tmp.path();
     for compressed in [true, false] {
         let full = dir.join("full.npz");
         write_raw_npz(&full, &raw_arrays(&trajs), compressed);
@@ -35,7 +36,8 @@ fn every_truncation_of_a_small_file_is_an_error_naming_it() {
 fn truncated_real_file_is_an_error_naming_it() {
     let src = dataset("Hopper");
     let bytes = std::fs::read(&src).unwrap();
-    let p = scratch("trunc-real").join("Hopper-v2.npz");
+    let tmp = scratch("trunc-real");
+    let p = tmp.path().join("Hopper-v2.npz");
     for len in [
         0,
         3,
@@ -55,7 +57,8 @@ fn truncated_real_file_is_an_error_naming_it() {
 #[test]
 fn single_byte_flips_never_give_different_data() {
     let (trajs, spec) = small_set();
-    let dir = scratch("flips");
+    let tmp = scratch("flips");
+    let dir = tmp.path();
     for compressed in [true, false] {
         let full = dir.join("full.npz");
         write_raw_npz(&full, &raw_arrays(&trajs), compressed);
@@ -82,7 +85,8 @@ fn single_byte_flips_never_give_different_data() {
 fn flipped_bytes_in_the_real_file_name_the_array() {
     let src = dataset("Hopper");
     let bytes = std::fs::read(&src).unwrap();
-    let p = scratch("flip-real").join("Hopper-v2.npz");
+    let tmp = scratch("flip-real");
+    let p = tmp.path().join("Hopper-v2.npz");
     // the archive stores states first: a flip early in the data is in `states`
     let mut b = bytes.clone();
     b[200_000] ^= 0xff;
@@ -99,7 +103,8 @@ fn tiny_with(edit: impl FnOnce(&mut Vec<RawArray>)) -> Result<Vec<Trajectory>, S
     let (trajs, spec) = small_set();
     let mut arrays = raw_arrays(&trajs);
     edit(&mut arrays);
-    let p = scratch("edit").join("edited.npz");
+    let tmp = scratch("edit");
+    let p = tmp.path().join("edited.npz");
     write_raw_npz(&p, &arrays, true);
     let r = read(&p, &spec);
     if let Err(e) = &r {
@@ -241,7 +246,8 @@ fn inconsistent_done_and_terminal_flags_are_rejected() {
 
 #[test]
 fn not_a_zip_or_missing_file() {
-    let dir = scratch("notzip");
+    let tmp = scratch("notzip");
+    let dir = tmp.path();
     let p = dir.join("plain.npz");
     std::fs::write(&p, b"this is not a zip archive at all").unwrap();
     let e = read(&p, &spec("Hopper")).unwrap_err();

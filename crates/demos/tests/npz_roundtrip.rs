@@ -6,7 +6,8 @@ use demos::{End, EnvSpec, read_npz, write_npz};
 #[test]
 fn writer_then_reader_is_identity() {
     let (trajs, spec) = small_set();
-    let dir = scratch("roundtrip");
+    let tmp = scratch("roundtrip");
+    let dir = tmp.path();
     let p = dir.join("tiny.npz");
     write_npz(&p, &trajs).unwrap();
     assert_eq!(read_npz(&p, &spec).unwrap(), trajs);
@@ -17,7 +18,8 @@ fn writer_then_reader_is_identity() {
 fn real_hopper_subset_roundtrips() {
     let all = read_npz(&dataset("Hopper"), &spec("Hopper")).unwrap();
     let some = vec![all[3].clone(), all[57].clone(), all[99].clone()];
-    let p = scratch("roundtrip-hopper").join("Hopper-v2.npz");
+    let tmp = scratch("roundtrip-hopper");
+    let p = tmp.path().join("Hopper-v2.npz");
     write_npz(&p, &some).unwrap();
     assert_eq!(read_npz(&p, &spec("Hopper")).unwrap(), some);
 }
@@ -26,7 +28,8 @@ fn real_hopper_subset_roundtrips() {
 fn terminated_trajectories_roundtrip_with_terminals() {
     let all = read_npz(&dataset("Ant"), &spec("Ant")).unwrap();
     let some = vec![all[9].clone(), all[10].clone(), all[66].clone()];
-    let p = scratch("roundtrip-ant").join("Ant-v2.npz");
+    let tmp = scratch("roundtrip-ant");
+    let p = tmp.path().join("Ant-v2.npz");
     write_npz(&p, &some).unwrap();
     let back = read_npz(&p, &spec("Ant")).unwrap();
     assert_eq!(back, some);
@@ -37,7 +40,8 @@ fn terminated_trajectories_roundtrip_with_terminals() {
 #[test]
 fn stored_float64_and_fortran_files_read_the_same_values() {
     let (trajs, spec) = small_set();
-    let dir = scratch("variants");
+    let tmp = scratch("variants");
+    let dir = tmp.path();
     let f4 = raw_arrays(&trajs);
     // stored (uncompressed) entries
     let stored = dir.join("stored.npz");
@@ -91,7 +95,8 @@ fn files_without_terminals_use_the_length_rule() {
     let (trajs, spec) = small_set();
     let mut arrays = raw_arrays(&trajs);
     arrays.retain(|a| a.name != "terminals");
-    let p = scratch("noterm").join("t.npz");
+    let tmp = scratch("noterm");
+    let p = tmp.path().join("t.npz");
     write_raw_npz(&p, &arrays, true);
     let back = read_npz(&p, &spec).unwrap();
     let ends: Vec<End> = back.iter().map(|t| t.end()).collect();
@@ -108,7 +113,8 @@ fn files_without_terminals_use_the_length_rule() {
 
 #[test]
 fn writer_rejects_mixed_dims_and_empty_input() {
-    let p = scratch("bad-write").join("x.npz");
+    let tmp = scratch("bad-write");
+    let p = tmp.path().join("x.npz");
     let e = write_npz(&p, &[]).unwrap_err().to_string();
     assert!(e.contains("no trajectories"), "{e}");
     let mixed = [

@@ -115,9 +115,8 @@ fn missing_or_broken_model_file_names_the_file_and_mujocos_message() {
     assert!(err.contains("/nonexistent/hopper.xml"), "{err}");
     assert!(err.contains("Hopper-v4"), "{err}");
 
-    let dir = std::env::temp_dir().join(format!("envs-bad-model-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("hopper_broken.xml");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("hopper_broken.xml");
     // Truncated XML: MuJoCo's parser reports where it stopped.
     std::fs::write(
         &path,
@@ -132,7 +131,6 @@ fn missing_or_broken_model_file_names_the_file_and_mujocos_message() {
         err.contains("hopper_broken.xml") && err.to_lowercase().contains("error"),
         "{err}"
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

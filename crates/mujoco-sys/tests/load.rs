@@ -31,15 +31,13 @@ fn model_from_memory_has_the_expected_sizes() {
 
 #[test]
 fn model_from_file_equals_model_from_memory() {
-    let dir = std::env::temp_dir().join(format!("mujoco-sys-load-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("ball.xml");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ball.xml");
     std::fs::write(&path, BALL).unwrap();
     let a = Model::from_file(&path).unwrap();
     let b = Model::from_xml_str("ball.xml", BALL).unwrap();
     assert_eq!(a.qpos0(), b.qpos0());
     assert_eq!(a.nbody(), b.nbody());
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

@@ -295,14 +295,13 @@ mod tests {
     use super::*;
 
     fn load_bytes(name: &str, bytes: &[u8]) -> String {
-        let p = std::env::temp_dir().join(format!("ckpt-{}-{name}", std::process::id()));
+        let tmp = tempfile::tempdir().unwrap();
+        let p = tmp.path().join(name);
         std::fs::write(&p, bytes).unwrap();
-        let msg = match Checkpoint::load(&p) {
+        match Checkpoint::load(&p) {
             Ok(_) => "loaded".to_string(),
             Err(e) => e.to_string(),
-        };
-        std::fs::remove_file(&p).unwrap();
-        msg
+        }
     }
 
     #[test]

@@ -567,9 +567,8 @@ mod tests {
 
     #[test]
     fn overrides_apply_nested_and_are_checked() {
-        let dir = std::env::temp_dir().join(format!("cfg-ov-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("c.yaml");
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("c.yaml");
         std::fs::write(&p, "env: Hopper\nsampler: {kind: periodic, t: 20}\n").unwrap();
         let ov = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
         let c = Config::load_with_overrides(
@@ -598,7 +597,6 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("not a mapping"), "{e}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

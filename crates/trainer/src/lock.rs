@@ -245,20 +245,14 @@ impl Drop for RunLock {
 mod tests {
     use super::*;
 
-    fn dir(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("sd-lock-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d
-    }
-
     fn plant(d: &Path, holder: &LockHolder) {
         std::fs::write(lock_path(d), serde_json::to_string(holder).unwrap()).unwrap();
     }
 
     #[test]
     fn one_holder_released_on_drop() {
-        let d = dir("drop");
+        let tmp = tempfile::tempdir().unwrap();
+        let d = tmp.path().to_path_buf();
         let lock = RunLock::acquire(&d).unwrap();
         let holder = read_holder(&d).unwrap().unwrap();
         assert_eq!(
@@ -273,7 +267,6 @@ mod tests {
         assert!(read_holder(&d).unwrap().is_none());
         // No temporary files are left behind.
         assert_eq!(std::fs::read_dir(&d).unwrap().count(), 0);
-        std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]
@@ -287,7 +280,8 @@ mod tests {
 
     #[test]
     fn a_dead_local_holder_is_taken_over_a_live_or_remote_one_is_an_error() {
-        let d = dir("stale");
+        let tmp = tempfile::tempdir().unwrap();
+        let d = tmp.path().to_path_buf();
         // A process that has exited: its pid is free (not reused this quickly).
         let mut child = Command::new("true").spawn().unwrap();
         let dead = child.id();
@@ -324,6 +318,5 @@ mod tests {
         std::fs::write(lock_path(&d), "{not json").unwrap();
         let e = RunLock::acquire(&d).unwrap_err().to_string();
         assert!(e.contains("unreadable lock file"), "{e}");
-        std::fs::remove_dir_all(&d).unwrap();
     }
 }

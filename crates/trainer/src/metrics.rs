@@ -412,9 +412,11 @@ mod tests {
             assert_eq!((r.to_csv(), r.losses_csv()), (metrics, losses));
         }
         // And the files, header included.
-        let dir = std::env::temp_dir().join(format!("metrics-bytes-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let (pm, pl) = (dir.join("metrics.csv"), dir.join("losses.csv"));
+        let dir = tempfile::tempdir().unwrap();
+        let (pm, pl) = (
+            dir.path().join("metrics.csv"),
+            dir.path().join("losses.csv"),
+        );
         let mut m = MetricsWriter::open(&pm, None).unwrap();
         let mut l = MetricsWriter::open_with(&pl, &LOSS_COLUMNS, None).unwrap();
         let (mut want_m, mut want_l) = (COLUMNS.join(",") + "\n", LOSS_COLUMNS.join(",") + "\n");
@@ -434,7 +436,6 @@ mod tests {
         assert_eq!(h, COLUMNS);
         let fields: Vec<Vec<String>> = sample_rows().iter().map(Row::fields).collect();
         assert_eq!(rows, fields);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
@@ -449,9 +450,8 @@ mod tests {
 
     #[test]
     fn cut_back_on_resume() {
-        let dir = std::env::temp_dir().join(format!("metrics-test-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("metrics.csv");
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("metrics.csv");
         let mut w = MetricsWriter::open(&p, None).unwrap();
         w.write(&Row {
             env_step: 1,
@@ -478,6 +478,5 @@ mod tests {
         assert_eq!(steps, ["1", "3"]);
         assert!(rows.iter().all(|r| r.len() == COLUMNS.len()));
         assert!(MetricsWriter::open(&p, Some(1 << 20)).is_err());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -176,7 +176,8 @@ mod tests {
 
     #[test]
     fn final_best_last_and_speed() {
-        let dir = std::env::temp_dir().join(format!("sd-summary-{}", std::process::id()));
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
         // env_step,update,episodes,train_return_mean,eval mean,std,min,max,len,nu,pi,warn,ups,wall
         write_run(
             &dir.join("a"),
@@ -217,6 +218,5 @@ mod tests {
         let e = summarize(&dir.join("c"), 4).unwrap_err().to_string();
         assert!(e.contains("no evaluation rows"), "{e}");
         assert!(summarize(&dir.join("missing"), 4).is_err());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

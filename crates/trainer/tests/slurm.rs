@@ -14,7 +14,9 @@
 mod support;
 use support::trainer_bin;
 
-use sparsedice_tests::{assert_run_dir_complete, assert_same_curves, datasets_dir, scratch};
+use sparsedice_tests::{
+    Scratch, assert_run_dir_complete, assert_same_curves, datasets_dir, scratch,
+};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -382,6 +384,8 @@ struct Cluster {
     bin: PathBuf,
     daemons: Vec<(&'static str, Child)>,
     started_in: Duration,
+    /// The scratch directory `dir`: removed after `drop` has stopped the daemons.
+    _scratch: Scratch,
 }
 
 impl Cluster {
@@ -405,7 +409,8 @@ impl Cluster {
              them as root (CI does)"
         );
         let t = Instant::now();
-        let dir = scratch("slurm-cluster");
+        let tmp = scratch("slurm-cluster");
+        let dir = tmp.to_path_buf();
         let bin = find_binary("sbatch")
             .and_then(|p| p.parent().map(Path::to_path_buf))
             .unwrap();
@@ -461,6 +466,7 @@ impl Cluster {
             bin,
             daemons: Vec::new(),
             started_in: Duration::ZERO,
+            _scratch: tmp,
         };
         let spawn = |name: &str, args: Vec<String>| -> Child {
             let log = std::fs::File::create(dir.join("log").join(format!("{name}.out"))).unwrap();
@@ -646,8 +652,9 @@ fn canonical(p: &Path) -> PathBuf {
 #[test]
 fn slurm_array_runs_equal_the_local_sweep_bit_for_bit() {
     let _serial = CLUSTER.lock().unwrap_or_else(|e| e.into_inner());
-    let cluster = Cluster::start();
+    // Declared first, dropped last: the cluster cancels its jobs before their directory goes.
     let dir = scratch("slurm-sweep");
+    let cluster = Cluster::start();
     let cfg = tiny_config(&dir, "tiny", 300);
     let grid = ["--grid", "sampler.t=10,20", "--seeds", "1,2"];
     let local = dir.join("local");
@@ -715,8 +722,9 @@ fn slurm_array_runs_equal_the_local_sweep_bit_for_bit() {
 #[test]
 fn slurm_sigterm_checkpoints_and_the_resubmission_finishes_the_run() {
     let _serial = CLUSTER.lock().unwrap_or_else(|e| e.into_inner());
-    let cluster = Cluster::start();
+    // Declared first, dropped last: the cluster cancels its jobs before their directory goes.
     let dir = scratch("slurm-term");
+    let cluster = Cluster::start();
     let cfg = tiny_config(&dir, "tiny", 300);
     // Run 0 is short; run 1 long enough to be stopped in the middle.
     let grid = ["--grid", "max_env_steps=300,4000"];

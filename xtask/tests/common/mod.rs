@@ -6,7 +6,6 @@ use std::collections::HashMap;
 use std::io::{BufRead, BufReader, Write};
 use std::net::{TcpListener, TcpStream};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -156,20 +155,18 @@ pub fn small_hopper() -> Vec<u8> {
     let spec = demos::EnvSpec::known("Hopper").unwrap();
     let all = demos::read_npz(&datasets_dir().join("Hopper-v2.npz"), &spec).unwrap();
     let dir = scratch("small-hopper");
-    let p = dir.join("Hopper-v2.npz");
+    let p = dir.path().join("Hopper-v2.npz");
     demos::write_npz(&p, &all[..3]).unwrap();
     std::fs::read(&p).unwrap()
 }
 
-/// A fresh scratch directory, unique per call.
-pub fn scratch(name: &str) -> PathBuf {
-    static NEXT: AtomicUsize = AtomicUsize::new(0);
-    let n = NEXT.fetch_add(1, Ordering::Relaxed);
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("xtask-{name}-{}-{n}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh scratch directory under the target dir, unique per call, removed with everything in
+/// it when the returned `TempDir` is dropped: keep it bound for as long as it is used.
+pub fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("xtask-{name}-"))
+        .tempdir_in(env!("CARGO_TARGET_TMPDIR"))
+        .unwrap()
 }
 
 /// Files in a directory, sorted.

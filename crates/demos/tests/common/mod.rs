@@ -42,15 +42,14 @@ pub fn synthetic(k: usize, len: usize, obs: usize, act: usize, end: End) -> Traj
     Trajectory::new(obs, act, states, actions, next, end).unwrap()
 }
 
-/// A fresh scratch directory under the target dir, unique per call (tests run in parallel).
-pub fn scratch(name: &str) -> PathBuf {
-    static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("demos-{name}-{}-{n}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh scratch directory under the target dir, unique per call (tests run in parallel),
+/// removed with everything in it when the returned `TempDir` is dropped: keep it bound for as
+/// long as the test uses the directory.
+pub fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("demos-{name}-"))
+        .tempdir_in(env!("CARGO_TARGET_TMPDIR"))
+        .unwrap()
 }
 
 /// One raw `.npy` entry for hand-made (possibly broken) npz files.
