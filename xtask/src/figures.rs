@@ -388,7 +388,10 @@ pub fn load(dir: &Path) -> Result<Figure, FigError> {
                         points,
                     };
                     curves.push((si, s.clone()));
-                    (Some(s), Some(table::row_of(&label, &dirs, expert, LAST)?))
+                    (
+                        Some(s),
+                        Some(table::row_of(&label, &dirs, expert, LAST, None)?),
+                    )
                 };
                 cells.push(Cell {
                     row: row.map(str::to_string),

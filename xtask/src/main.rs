@@ -74,6 +74,9 @@ enum Task {
         /// Evaluations averaged per seed.
         #[arg(long, default_value_t = 5)]
         last: usize,
+        /// Cut every run at this env step (compare runs of different lengths at one budget).
+        #[arg(long, value_name = "ENV_STEP")]
+        until: Option<f64>,
     },
     /// Figures of the results store: for each results/<experiment>/<scale>/ (figure.json and
     /// one <run>/run.json per run), <experiment>-<scale>.svg, .png (2×) and .md in --out.
@@ -218,10 +221,11 @@ fn main() -> ExitCode {
             series,
             expert,
             last,
+            until,
         } => {
             let rows: Result<Vec<_>, _> = series
                 .iter()
-                .map(|s| xtask::table::load_row(s, expert, last))
+                .map(|s| xtask::table::load_row(s, expert, last, until))
                 .collect();
             match rows {
                 Ok(rows) => {

@@ -53,41 +53,63 @@ impl Row {
     }
 }
 
-fn wall_minutes(metrics: &Path) -> Result<f64, PlotError> {
-    let curve = read_curve(metrics, "env_step")?;
+/// Wall minutes at the last row (the last at or before env step `until`, if given).
+fn wall_minutes(metrics: &Path, until: Option<f64>) -> Result<f64, PlotError> {
     let t = CsvFile::read(metrics)?;
-    let last = t.rows.len().saturating_sub(1);
-    let wall = t
-        .header
-        .iter()
-        .position(|h| h == "wall_s")
+    let col = |name: &str| t.header.iter().position(|h| h == name);
+    let step = col("env_step");
+    let last = (0..t.rows.len())
+        .rev()
+        .find(|&r| match (until, step) {
+            (Some(u), Some(c)) => t.field(r, c).parse::<f64>().is_ok_and(|x| x <= u),
+            _ => true,
+        })
+        .unwrap_or(0);
+    let wall = col("wall_s")
         .and_then(|c| t.field(last, c).parse::<f64>().ok())
-        .ok_or_else(|| t.error(format!("no wall_s in the last row ({} rows)", curve.len())))?;
+        .ok_or_else(|| {
+            t.error(format!(
+                "no wall_s in row {} ({} rows)",
+                last + 1,
+                t.rows.len()
+            ))
+        })?;
     Ok(wall / 60.0)
 }
 
-/// Reads one `LABEL=DIR[,DIR…]` series.
-pub fn load_row(spec: &str, expert: f64, last: usize) -> Result<Row, PlotError> {
+/// Reads one `LABEL=DIR[,DIR…]` series, each run cut at env step `until` if given.
+pub fn load_row(
+    spec: &str,
+    expert: f64,
+    last: usize,
+    until: Option<f64>,
+) -> Result<Row, PlotError> {
     let (label, dirs) = spec
         .split_once('=')
         .filter(|(l, d)| !l.is_empty() && !d.is_empty())
         .ok_or_else(|| PlotError::Spec(spec.to_string()))?;
     let dirs: Vec<&Path> = dirs.split(',').map(Path::new).collect();
-    row_of(label, &dirs, Some(expert), last)
+    row_of(label, &dirs, Some(expert), last, until)
 }
 
-/// The row of the runs in `dirs` (one per seed, at least one); no `first_80` without an expert.
+/// The row of the runs in `dirs` (one per seed, at least one), each cut at env step `until`
+/// if given (to compare runs of different lengths at a common budget); no `first_80` without
+/// an expert.
 pub fn row_of(
     label: &str,
     dirs: &[impl AsRef<Path>],
     expert: Option<f64>,
     last: usize,
+    until: Option<f64>,
 ) -> Result<Row, PlotError> {
     let mut curves = Vec::new();
     let mut walls = Vec::new();
     for d in dirs {
         let m = d.as_ref().join("metrics.csv");
-        let curve = read_curve(&m, "env_step")?;
+        let mut curve = read_curve(&m, "env_step")?;
+        if let Some(u) = until {
+            curve.retain(|p| p.0 <= u);
+        }
         if curve.is_empty() {
             return Err(PlotError::Csv {
                 path: m,
@@ -95,7 +117,7 @@ pub fn row_of(
             });
         }
         curves.push(curve);
-        walls.push(wall_minutes(&m)?);
+        walls.push(wall_minutes(&m, until)?);
     }
     let last_means = curves
         .iter()
@@ -203,7 +225,7 @@ mod tests {
             ],
         );
         let spec = format!("x={},{}", a.display(), b.display());
-        let r = load_row(&spec, 100.0, 2).unwrap();
+        let r = load_row(&spec, 100.0, 2, None).unwrap();
         assert_eq!(r.last_means, vec![80.0, 60.0]);
         assert_eq!((r.finals.clone(), r.final_mean()), (vec![70.0, 30.0], 50.0));
         assert_eq!((r.bests.clone(), r.best()), (vec![90.0, 90.0], 90.0));
@@ -220,8 +242,15 @@ mod tests {
             "{t}"
         );
         assert!(matches!(
-            load_row("nolabel", 1.0, 1),
+            load_row("nolabel", 1.0, 1, None),
             Err(PlotError::Spec(_))
         ));
+        // Cut at env step 200: the last two evaluations are at 100 and 200, the wall time is
+        // the one at 200.
+        let r = load_row(&spec, 100.0, 2, Some(250.0)).unwrap();
+        assert_eq!(r.last_means, vec![70.0, 80.0]);
+        assert_eq!(r.env_steps, 200.0);
+        assert_eq!(r.wall_min, 2.0);
+        assert!(load_row(&spec, 100.0, 2, Some(-1.0)).is_err());
     }
 }
