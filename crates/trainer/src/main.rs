@@ -500,9 +500,7 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
             );
         }
         let dir = match (&experiment, &a.results, j.stored) {
-            (Some(exp), Some(results), Some(_)) => exp
-                .dir(results)
-                .join(j.run_dir.file_name().unwrap_or_default()),
+            (Some(exp), Some(results), Some(_)) => exp.dir(results).join(j.name()),
             _ => j.run_dir.clone(),
         };
         if let Ok(s) = trainer::summary::summarize(&dir, a.last) {

@@ -57,6 +57,14 @@ pub struct Job {
 }
 
 impl Job {
+    /// The run's name: its directory's last component (`<values>-s<seed>`).
+    pub fn name(&self) -> String {
+        self.run_dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    }
+
     pub fn log(&self) -> PathBuf {
         let mut name = self.run_dir.as_os_str().to_owned();
         name.push(".log");
@@ -348,12 +356,7 @@ pub fn jobs(spec: &SweepSpec) -> Result<Vec<Job>> {
 pub fn mark_stored(exp: &Experiment, jobs: &mut [Job], results: &Path) -> Result<usize> {
     let mut n = 0;
     for job in jobs.iter_mut() {
-        let name = job
-            .run_dir
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        job.stored = crate::experiment::stored_run(exp, results, &name, &job.cfg)?;
+        job.stored = crate::experiment::stored_run(exp, results, &job.name(), &job.cfg)?;
         n += usize::from(job.stored.is_some());
     }
     Ok(n)
