@@ -1,6 +1,7 @@
 //! Expert demonstrations for sparsedice: the [`Trajectory`] type, the ValueDICE npz reader and
-//! writer, the sparse samplers (Uniform, Periodic, Snippets, diversity), the learner-ready
-//! [`ExpertArrays`] (normalized, with absorbing states) and the sha256 [`manifest`].
+//! writer (over the project's one strict `.npy` reader, [`read_npz_arrays`]), the sparse
+//! samplers (Uniform, Periodic, Snippets, diversity), the learner-ready [`ExpertArrays`]
+//! (normalized, with absorbing states) and the sha256 [`manifest`].
 //!
 //! Typical use (the trainer):
 //! ```no_run
@@ -28,7 +29,8 @@ mod trajectory;
 pub use env_name::{ENV_NAMES, KNOWN_ENVS, UnknownEnv, base_name, canonical_name};
 pub use error::DemoError;
 pub use expert::{ExpertArrays, ExpertSet, Normalizer};
-pub use npz::{read_npz, read_npz_from, write_npz};
+pub use npy::{NpyArray, Values};
+pub use npz::{read_npz, read_npz_arrays, read_npz_from, write_npz, write_npz_arrays};
 pub use sampler::{
     CHOOSE_STREAM, KEEP_STREAM, Offset, Sampler, SamplerError, Selection, below,
     choose_and_subsample, choose_indices, choose_trajectories, diversity, rng, select, subsample,

@@ -7,23 +7,17 @@
 //! termination. `dones` marks both kinds of end; when the file also has `terminals` (1 only
 //! where the env itself terminated), it must agree with that rule, or the file is rejected.
 
+use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Seek, Write};
 use std::path::Path;
 
 use crate::error::io_err;
+use crate::npy::{self, NpyArray, Values};
 use crate::{DemoError, End, EnvSpec, Trajectory};
 
 /// Deflate's largest expansion (258-byte matches from 2-bit codes: about 1032 to 1).
 const MAX_DEFLATE_RATIO: u64 = 1032;
-
-/// Element types accepted in a file.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Elem {
-    F4,
-    F8,
-    Bool,
-}
 
 /// One decoded array: shape and values rounded to f32 (exact for float32 and bool files).
 struct Array {
@@ -139,20 +133,53 @@ pub fn write_npz(path: &Path, trajs: &[Trajectory]) -> Result<(), DemoError> {
     let cat = |f: fn(&Trajectory) -> &[f32]| -> Vec<f32> {
         trajs.iter().flat_map(|t| f(t).iter().copied()).collect()
     };
-    let arrays: [(&str, Vec<usize>, Vec<f32>); 5] = [
+    let arrays = [
         ("states", vec![n, s], cat(Trajectory::states)),
         ("actions", vec![n, a], cat(Trajectory::actions)),
         ("next_states", vec![n, s], cat(Trajectory::next_states)),
         ("dones", vec![n], dones),
         ("terminals", vec![n], terminals),
-    ];
+    ]
+    .into_iter()
+    .map(|(name, shape, values)| {
+        NpyArray::new(shape, Values::F32(values))
+            .map(|a| (name, a))
+            .map_err(|reason| bad(path, name, reason))
+    })
+    .collect::<Result<Vec<_>, _>>()?;
+    write_npz_arrays(path, arrays.iter().map(|(k, a)| (*k, a)))
+}
 
+/// Reads every `<key>.npy` entry of an npz (deflate or stored) as `key` (entries in zip
+/// folders keep their `/`), each bounded and decoded like the demonstration arrays.
+pub fn read_npz_arrays(path: &Path) -> Result<BTreeMap<String, NpyArray>, DemoError> {
+    let file = File::open(path).map_err(|e| io_err(path, e))?;
+    let mut zip = zip::ZipArchive::new(BufReader::new(file)).map_err(|e| DemoError::Archive {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    let keys: Vec<String> = zip
+        .file_names()
+        .filter_map(|n| n.ok()?.strip_suffix(".npy").map(str::to_string))
+        .collect();
+    keys.into_iter()
+        .map(|k| read_entry(&mut zip, path, &k).map(|a| (k, a)))
+        .collect()
+}
+
+/// Writes the arrays, in the order given, as `<key>.npy` entries of a deflate-compressed npz
+/// that `numpy.load` reads; written to a temporary sibling and renamed into place, so a crash
+/// leaves no half-written file under `path`.
+pub fn write_npz_arrays<'a>(
+    path: &Path,
+    arrays: impl IntoIterator<Item = (&'a str, &'a NpyArray)>,
+) -> Result<(), DemoError> {
     let tmp = path.with_extension("npz.tmp");
     let result = (|| {
         let file = File::create(&tmp).map_err(|e| io_err(&tmp, e))?;
         let mut zip = zip::ZipWriter::new(BufWriter::new(file));
-        for (name, shape, values) in &arrays {
-            let bytes = npy_bytes(shape, values);
+        for (name, array) in arrays {
+            let bytes = npy::encode(array);
             let opts = zip::write::SimpleFileOptions::default()
                 .compression_method(zip::CompressionMethod::Deflated)
                 .large_file(bytes.len() as u64 >= u32::MAX as u64);
@@ -175,34 +202,6 @@ pub fn write_npz(path: &Path, trajs: &[Trajectory]) -> Result<(), DemoError> {
     std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
 }
 
-/// An `.npy` v1.0 file: magic, header dict padded so the data starts at a multiple of 64, data.
-fn npy_bytes(shape: &[usize], values: &[f32]) -> Vec<u8> {
-    let dims = match shape {
-        [n] => format!("({n},)"),
-        _ => format!(
-            "({})",
-            shape
-                .iter()
-                .map(usize::to_string)
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-    };
-    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {dims}, }}");
-    let unpadded = 10 + header.len() + 1;
-    header.push_str(&" ".repeat((64 - unpadded % 64) % 64));
-    header.push('\n');
-    let mut out = Vec::with_capacity(10 + header.len() + 4 * values.len());
-    out.extend_from_slice(b"\x93NUMPY\x01\x00");
-    // Header length fits u16: the dict above is < 200 bytes for any 2-D shape.
-    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
-    out.extend_from_slice(header.as_bytes());
-    for v in values {
-        out.extend_from_slice(&v.to_le_bytes());
-    }
-    out
-}
-
 fn bad(path: &Path, array: &str, reason: String) -> DemoError {
     DemoError::BadArray {
         path: path.to_path_buf(),
@@ -215,14 +214,53 @@ fn has_entry<R: Read + Seek>(zip: &zip::ZipArchive<R>, name: &str) -> bool {
     zip.index_for_name(&format!("{name}.npy")).is_some()
 }
 
-/// Reads `<name>.npy` from the archive: decompresses (the zip CRC catches corrupt data), parses
-/// the npy header and decodes exactly shape-product elements.
+/// Reads `<name>.npy` as a demonstration array: float32 or float64 (bool too for `flags`),
+/// rounded to f32, with the first value that is not finite in f32 located.
 fn read_array<R: Read + Seek>(
     zip: &mut zip::ZipArchive<R>,
     path: &Path,
     name: &str,
     flags: bool,
 ) -> Result<Array, DemoError> {
+    let (shape, values) = read_entry(zip, path, name)?.into_parts();
+    let (values, first_bad) = match values {
+        Values::F32(v) => {
+            let bad = v
+                .iter()
+                .position(|x| !x.is_finite())
+                .map(|i| (i, f64::from(v[i])));
+            (v, bad)
+        }
+        Values::F64(v) => {
+            let bad = v
+                .iter()
+                .position(|&x| !(x as f32).is_finite())
+                .map(|i| (i, v[i]));
+            (v.into_iter().map(|x| x as f32).collect(), bad)
+        }
+        Values::Bool(v) if flags => (v.into_iter().map(f32::from).collect(), None),
+        Values::Bool(_) => {
+            return Err(bad(
+                path,
+                name,
+                "dtype bool is not float32 or float64".into(),
+            ));
+        }
+    };
+    Ok(Array {
+        shape,
+        values,
+        first_bad,
+    })
+}
+
+/// Reads `<name>.npy` from the archive: decompresses (the zip CRC catches corrupt data), parses
+/// the npy header and decodes exactly shape-product elements.
+fn read_entry<R: Read + Seek>(
+    zip: &mut zip::ZipArchive<R>,
+    path: &Path,
+    name: &str,
+) -> Result<NpyArray, DemoError> {
     let entry = format!("{name}.npy");
     if !has_entry(zip, name) {
         let present = zip
@@ -273,97 +311,7 @@ fn read_array<R: Read + Seek>(
             ));
         }
     }
-    decode_npy(&bytes, flags).map_err(|reason| bad(path, name, reason))
-}
-
-fn decode_npy(bytes: &[u8], flags: bool) -> Result<Array, String> {
-    let header = crate::npy::parse_header(bytes)?;
-    let rest = &bytes[header.data_offset..];
-    let little = !header.descr.starts_with('>');
-    let elem = match header.descr.get(1..) {
-        Some("f4") => Elem::F4,
-        Some("f8") => Elem::F8,
-        Some("b1") if flags => Elem::Bool,
-        _ => return Err(format!("dtype {} is not float32 or float64", header.descr)),
-    };
-    if !matches!(header.descr.chars().next(), Some('<' | '>' | '|' | '=')) {
-        return Err(format!("dtype {} is not float32 or float64", header.descr));
-    }
-    let shape = header.shape;
-    let count = shape
-        .iter()
-        .try_fold(1usize, |acc, &d| acc.checked_mul(d))
-        .ok_or_else(|| format!("shape {shape:?} is too large"))?;
-    let width = match elem {
-        Elem::F4 => 4,
-        Elem::F8 => 8,
-        Elem::Bool => 1,
-    };
-    let need = count
-        .checked_mul(width)
-        .ok_or_else(|| format!("shape {shape:?} is too large"))?;
-    if rest.len() < need {
-        return Err(format!(
-            "truncated: shape {shape:?} needs {need} bytes of data, the entry has {}",
-            rest.len()
-        ));
-    }
-    if rest.len() > need {
-        return Err(format!(
-            "shape {shape:?} needs {need} bytes of data, the entry has {} (trailing bytes)",
-            rest.len()
-        ));
-    }
-    let mut first_bad = None;
-    let mut values: Vec<f32> = match elem {
-        Elem::F4 => rest
-            .chunks_exact(4)
-            .map(|c| {
-                let b = [c[0], c[1], c[2], c[3]];
-                if little {
-                    f32::from_le_bytes(b)
-                } else {
-                    f32::from_be_bytes(b)
-                }
-            })
-            .collect(),
-        Elem::F8 => rest
-            .chunks_exact(8)
-            .enumerate()
-            .map(|(i, c)| {
-                let b = [c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]];
-                let x = if little {
-                    f64::from_le_bytes(b)
-                } else {
-                    f64::from_be_bytes(b)
-                };
-                let y = x as f32;
-                if !y.is_finite() && first_bad.is_none() {
-                    first_bad = Some((i, x));
-                }
-                y
-            })
-            .collect(),
-        Elem::Bool => rest.iter().map(|&b| f32::from(b)).collect(),
-    };
-    if first_bad.is_none() {
-        first_bad = values
-            .iter()
-            .position(|x| !x.is_finite())
-            .map(|i| (i, f64::from(values[i])));
-    }
-    if header.fortran && shape.len() == 2 {
-        let (r, c) = (shape[0], shape[1]);
-        let col_major = values;
-        values = (0..r * c).map(|i| col_major[(i % c) * r + i / c]).collect();
-        // report the position in row-major terms
-        first_bad = first_bad.map(|(i, v)| ((i % r) * c + i / r, v));
-    }
-    Ok(Array {
-        shape,
-        values,
-        first_bad,
-    })
+    npy::decode(&bytes).map_err(|reason| bad(path, name, reason))
 }
 
 /// Checks a [N, d] float array (N ≥ 1, d == expected, every value finite as f32); returns N.

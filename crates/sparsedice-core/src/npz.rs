@@ -1,11 +1,9 @@
-//! Plain `np.savez` files (uncompressed zip of `.npy` entries), float64 arrays only.
+//! `np.savez` files of float64 arrays: the reference cases and the probes' outputs.
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::Path;
 
-use npyz::WriterBuilder;
+use demos::{NpyArray, Values};
 
 use crate::error::CoreError;
 
@@ -38,43 +36,17 @@ fn err(path: &Path, why: impl std::fmt::Display) -> CoreError {
     }
 }
 
-/// Reads every entry `k.npy` as key `k` (entries in zip folders keep their `/`).
+/// Reads every entry `k.npy` as key `k` (entries in zip folders keep their `/`), through the
+/// project's one npy reader (`demos`); every entry must be float64.
 pub fn read(path: &Path) -> Result<BTreeMap<String, Array>, CoreError> {
-    let f = File::open(path).map_err(|e| err(path, format!("cannot open: {e}")))?;
-    let mut zip = zip::ZipArchive::new(BufReader::new(f))
-        .map_err(|e| err(path, format!("not a zip/npz: {e}")))?;
-    let mut out = BTreeMap::new();
-    for i in 0..zip.len() {
-        let mut entry = zip
-            .by_index(i)
-            .map_err(|e| err(path, format!("entry {i}: {e}")))?;
-        let name = entry
-            .name()
-            .map_err(|e| err(path, format!("entry {i} name: {e}")))?
-            .to_string();
-        let Some(key) = name.strip_suffix(".npy").map(str::to_string) else {
-            continue;
-        };
-        let mut bytes = Vec::new();
-        entry
-            .read_to_end(&mut bytes)
-            .map_err(|e| err(path, format!("{name}: {e}")))?;
-        let npy = npyz::NpyFile::new(&bytes[..])
-            .map_err(|e| err(path, format!("{name}: bad npy header: {e}")))?;
-        let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
-        let fortran = npy.order() == npyz::Order::Fortran;
-        let raw: Vec<f64> = npy
-            .into_vec()
-            .map_err(|e| err(path, format!("{name}: not float64: {e}")))?;
-        // np.savez keeps a transposed (F-contiguous) array in Fortran order: reorder to C.
-        let data = if fortran && shape.len() > 1 {
-            fortran_to_c(&raw, &shape)
-        } else {
-            raw
-        };
-        out.insert(key, Array { shape, data });
-    }
-    Ok(out)
+    let arrays = demos::read_npz_arrays(path).map_err(|e| err(path, e))?;
+    arrays
+        .into_iter()
+        .map(|(key, a)| match a.into_parts() {
+            (shape, Values::F64(data)) => Ok((key, Array { shape, data })),
+            (_, v) => Err(err(path, format!("{key}: {} is not float64", v.descr()))),
+        })
+        .collect()
 }
 
 /// The two dimensions of 2-D array `key` of a case file (`path` for the error).
@@ -92,55 +64,15 @@ pub fn dims2(
     }
 }
 
-/// Writes the arrays as an uncompressed npz.
+/// Writes the arrays as an npz of float64 entries that `numpy.load` reads.
 pub fn write(path: &Path, arrays: &BTreeMap<String, Array>) -> Result<(), CoreError> {
-    let f = File::create(path).map_err(|e| err(path, format!("cannot create: {e}")))?;
-    let mut zip = zip::ZipWriter::new(BufWriter::new(f));
-    let opts =
-        zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
-    for (k, a) in arrays {
-        let mut buf = Vec::new();
-        {
-            let shape: Vec<u64> = a.shape.iter().map(|&d| d as u64).collect();
-            let mut w = npyz::WriteOptions::new()
-                .default_dtype()
-                .shape(&shape)
-                .writer(&mut buf)
-                .begin_nd()
-                .map_err(|e| err(path, format!("{k}: {e}")))?;
-            w.extend(a.data.iter().copied())
-                .map_err(|e| err(path, format!("{k}: {e}")))?;
-            w.finish().map_err(|e| err(path, format!("{k}: {e}")))?;
-        }
-        zip.start_file(format!("{k}.npy"), opts)
-            .map_err(|e| err(path, format!("{k}: {e}")))?;
-        zip.write_all(&buf)
-            .map_err(|e| err(path, format!("{k}: {e}")))?;
-    }
-    let mut inner = zip.finish().map_err(|e| err(path, e))?;
-    inner.flush().map_err(|e| err(path, e))?;
-    Ok(())
-}
-
-/// Reorders column-major (first index fastest) data into row-major.
-fn fortran_to_c(raw: &[f64], shape: &[usize]) -> Vec<f64> {
-    let n = raw.len();
-    let mut out = vec![0.0; n];
-    let mut idx = vec![0usize; shape.len()];
-    for &x in raw {
-        // `idx` walks the array in Fortran order; place each element at its C offset.
-        let mut off = 0;
-        for (i, &d) in idx.iter().zip(shape) {
-            off = off * d + i;
-        }
-        out[off] = x;
-        for (i, &d) in idx.iter_mut().zip(shape) {
-            *i += 1;
-            if *i < d {
-                break;
-            }
-            *i = 0;
-        }
-    }
-    out
+    let arrays = arrays
+        .iter()
+        .map(|(k, a)| {
+            NpyArray::new(a.shape.clone(), Values::F64(a.data.clone()))
+                .map(|a| (k.as_str(), a))
+                .map_err(|e| err(path, format!("{k}: {e}")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    demos::write_npz_arrays(path, arrays.iter().map(|(k, a)| (*k, a))).map_err(|e| err(path, e))
 }
