@@ -1,14 +1,18 @@
-# Beyond the paper: the fewest examples at which the short-run method (SparseDice + state slope)
-# and DAC still reach 80% of the expert (Hopper, 10 trajectories, Periodic(t) for t = 20 … 500: 500 down to 20 examples).
+# Beyond the paper: the fewest examples at which the recommended method (DAC + LN critics,
+# configs/<env>.yaml), the short-run method (SparseDice + state slope) and DAC still reach 80% of
+# the expert (Hopper, 10 trajectories, Periodic(t) for t = 20 … 500: 500 down to 20 examples).
 experiment: frontier
-title: "Frontier: SparseDice + state slope from 500 down to 20 examples (Hopper)"
+title: "Frontier: the recommended method and SparseDice + state slope from 500 down to 20 examples (Hopper)"
 claim: "(Not the paper's.) The recommended method reaches 80% of the expert down to some example count; which one?"
 config: configs/{env}-{method}.yaml
 expert_return: {Hopper: 3722.0, HalfCheetah: 4145.3, Walker2d: 5385.9, Ant: 4797.6}
 set: {num_trajectories: 10}
 axes:
   env: [hopper]
-  method: [sparsedice, dac]
+  method:
+    recommended: {config: "configs/{env}.yaml"}
+    sparsedice: {}
+    dac: {}
   t:
     t20: {sampler: {kind: periodic, t: 20, offset: random}}
     t50: {sampler: {kind: periodic, t: 50, offset: random}}
@@ -16,6 +20,7 @@ axes:
     t200: {sampler: {kind: periodic, t: 200, offset: random}}
     t500: {sampler: {kind: periodic, t: 500, offset: random}}
 labels:
+  recommended: DAC + LN critics (recommended)
   sparsedice: SparseDice + state slope
   dac: DAC
   t20: Periodic(20), 500 examples
@@ -25,9 +30,15 @@ labels:
   t500: Periodic(500), 20
 figure: {x: env_step, cols: method, series: t}
 scales:
+  # The short-run method at hidden 64 and 8k env steps; the recommended method at the reference
+  # size to 30k env steps (0.9 core-h per run; its t20 and t100 runs are fig3's); the reference
+  # DAC only at the paper scale (fig3 measures it at t20 and t100).
   reduced:
     seeds: [0, 1, 2]
     set: {max_env_steps: 8000, eval_interval: 500}
-    axes: {method: {sparsedice: {learner.hidden: 64}}}
+    axes:
+      method:
+        recommended: {max_env_steps: 30000, eval_interval: 1000}
+        sparsedice: {learner.hidden: 64}
   paper:
     seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

@@ -363,8 +363,9 @@ pub fn mark_stored(exp: &Experiment, jobs: &mut [Job], results: &Path) -> Result
 }
 
 /// `--results DIR`: copies every finished run of an experiment's sweep into the results store
-/// (see [`crate::experiment::publish`]); returns how many were new or changed. Runs not done
-/// are left out; a stored run of a different config under the same name is an error.
+/// (see [`crate::experiment::publish`]) and rewrites its `figure.json`; returns how many runs
+/// were new or changed. Runs not done are left out; a stored run of a different config under
+/// the same name is an error.
 pub fn publish_done(exp: &Experiment, jobs: &[Job], results: &Path) -> Result<usize> {
     let mut changed = 0;
     for job in jobs {
@@ -375,6 +376,11 @@ pub fn publish_done(exp: &Experiment, jobs: &[Job], results: &Path) -> Result<us
         {
             changed += 1;
         }
+    }
+    // The layout can change with no run changing (an arm added whose runs were copied in).
+    let dir = exp.dir(results);
+    if dir.is_dir() {
+        RunDir { path: dir }.write_json("figure.json", &exp.figure_json())?;
     }
     Ok(changed)
 }

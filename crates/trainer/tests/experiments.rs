@@ -192,6 +192,12 @@ fn a_tiny_experiment_runs_into_the_results_store() {
     let o = sweep(&dir, &[&fresh[..], &["--index", "2"]].concat());
     ok(&o);
     assert!(!dir.join("fresh").exists());
+    // `--publish` rewrites the figure layout even when no run changes (an arm added whose runs
+    // were copied into the store).
+    std::fs::remove_file(store.join("figure.json")).unwrap();
+    ok(&sweep(&dir, &[&fresh[..], &["--publish"]].concat()));
+    assert!(store.join("figure.json").is_file());
+    assert!(!dir.join("fresh").exists());
     // The store holds a run of another config under the same name: refused, naming it.
     let stored = store.join("bc-t5-s1/config.yaml");
     let text = std::fs::read_to_string(&stored).unwrap();
