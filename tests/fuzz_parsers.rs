@@ -476,8 +476,10 @@ fn policy_seed() -> String {
         env_step: 100,
         update: 200,
         eval_return_mean: Some(1.5),
-        normalizer_shift: vec![0.1, -0.2],
-        normalizer_scale: vec![1.0, 2.0],
+        normalizer: demos::Normalizer {
+            shift: vec![0.1, -0.2],
+            scale: vec![1.0, 2.0],
+        },
         actor: learner.actor().clone(),
     };
     serde_json::to_string_pretty(&pf).unwrap()
@@ -534,7 +536,7 @@ fn policy_case(text: &str) -> bool {
     // What `trainer eval` does with it: roll it out.
     if (pf.obs_dim, pf.act_dim) == (2, 2) {
         let mut env = PointEnv::new();
-        let _ = trainer::policy::evaluate(&pf.actor, &mut env, &pf.normalizer(), 2, 1);
+        let _ = trainer::policy::evaluate(&pf.actor, &mut env, &pf.normalizer, 2, 1);
     } else {
         let obs = vec![0.5f32; pf.obs_dim + 1];
         let mut act = vec![0.0f32; pf.act_dim];
@@ -606,7 +608,7 @@ fn use_checkpoint(ck: &Checkpoint) {
     let mut obs_act = vec![0.0f32; a];
     ck.learner.actor().mode(&ck.state.obs, &mut obs_act);
     let rows = 4;
-    let mut b = trainer::expert::BatchBuffers::new(rows, s, a).with_sac(s, a);
+    let mut b = sparsedice_core::BatchBuffers::new(rows, s, a).with_sac(s, a);
     let mut rng = <rand_pcg::Pcg64 as rand::SeedableRng>::seed_from_u64(1);
     if ck.replay.is_empty() {
         b.expert_s.fill(0.5);

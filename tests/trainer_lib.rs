@@ -473,9 +473,9 @@ fn normalization_from_kept_examples_or_dense_trajectories() {
     );
     assert_ne!(kept.normalizer, dense.normalizer);
     // Same examples either way; only their normalization differs.
-    assert_eq!(kept.examples, dense.examples);
-    assert_eq!(kept.a, dense.a);
-    assert_eq!(kept.s.len(), dense.s.len());
+    assert_eq!(kept.examples(), dense.examples());
+    assert_eq!(kept.arrays.actions, dense.arrays.actions);
+    assert_eq!(kept.arrays.states.len(), dense.arrays.states.len());
 }
 
 #[test]
@@ -512,7 +512,7 @@ fn action_error_splits_kept_dropped_and_other_steps() {
 
     // The kept part's error, computed directly from the exported actor on the kept examples.
     let pf = trainer::PolicyFile::load(&policy).unwrap();
-    let norm = pf.normalizer();
+    let norm = pf.normalizer.clone();
     let (mut obs, mut act) = (vec![0.0f32; 3], vec![0.0f32; 2]);
     let mut sum = 0.0;
     for (s, a) in set.states().chunks(2).zip(set.actions().chunks(2)) {
@@ -535,8 +535,8 @@ fn action_error_splits_kept_dropped_and_other_steps() {
     // with both shapes named.
     let mut wrong = pf.clone();
     wrong.obs_dim = 11;
-    wrong.normalizer_shift = vec![0.0; 11];
-    wrong.normalizer_scale = vec![1.0; 11];
+    wrong.normalizer.shift = vec![0.0; 11];
+    wrong.normalizer.scale = vec![1.0; 11];
     let hp = sparsedice_core::HyperParams {
         hidden: 16,
         ..Default::default()

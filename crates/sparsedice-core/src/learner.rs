@@ -40,67 +40,109 @@ pub struct Batch<'a> {
     pub sac_s2: &'a [f32],
 }
 
-/// A random batch that owns its arrays, for timing updates (`updatebench`, `trainer sweep
-/// --dry-run`): states N(0, 1), actions U(−1, 1); the SAC rows are the replay rows with the
-/// absorbing flag (last column) cleared, so DAC's actor loss sees every row.
+/// The arrays a [`Batch`] borrows, allocated once and refilled before every update (the
+/// trainer samples into them; [`BatchBuffers::synthetic`] fills them at random for timing).
 #[derive(Clone, Debug)]
-pub struct SyntheticBatch {
-    es: Vec<f32>,
-    ea: Vec<f32>,
-    es2: Vec<f32>,
-    ca: Vec<f32>,
-    rs: Vec<f32>,
-    ra: Vec<f32>,
-    rs2: Vec<f32>,
-    ss: Vec<f32>,
+pub struct BatchBuffers {
+    pub rows: usize,
+    pub expert_s: Vec<f32>,
+    pub expert_a: Vec<f32>,
+    pub expert_s2: Vec<f32>,
+    pub expert_contrast_a: Vec<f32>,
+    pub rb_s: Vec<f32>,
+    pub rb_a: Vec<f32>,
+    pub rb_s2: Vec<f32>,
+    /// DAC's SAC batch (expert examples and policy transitions together); empty otherwise.
+    pub sac_s: Vec<f32>,
+    pub sac_a: Vec<f32>,
+    pub sac_s2: Vec<f32>,
 }
 
-impl SyntheticBatch {
-    /// `b` rows of width `obs` (absorbing flag included) and `act`.
-    pub fn new(obs: usize, act: usize, b: usize, seed: u64) -> Self {
+impl BatchBuffers {
+    /// Zeroed buffers of `rows` rows of width `obs` (absorbing flag included) and `act`,
+    /// without the SAC batch.
+    pub fn new(rows: usize, obs: usize, act: usize) -> Self {
+        BatchBuffers {
+            rows,
+            expert_s: vec![0.0; rows * obs],
+            expert_a: vec![0.0; rows * act],
+            expert_s2: vec![0.0; rows * obs],
+            expert_contrast_a: vec![0.0; rows * act],
+            rb_s: vec![0.0; rows * obs],
+            rb_a: vec![0.0; rows * act],
+            rb_s2: vec![0.0; rows * obs],
+            sac_s: Vec::new(),
+            sac_a: Vec::new(),
+            sac_s2: Vec::new(),
+        }
+    }
+
+    /// Also hold DAC's SAC batch.
+    pub fn with_sac(mut self, obs: usize, act: usize) -> Self {
+        self.sac_s = vec![0.0; self.rows * obs];
+        self.sac_a = vec![0.0; self.rows * act];
+        self.sac_s2 = vec![0.0; self.rows * obs];
+        self
+    }
+
+    /// A random batch for timing updates (`updatebench`, `trainer sweep --dry-run`): states
+    /// N(0, 1), actions U(−1, 1); the SAC rows are the replay rows with the absorbing flag (last
+    /// column) cleared, so DAC's actor loss sees every row.
+    pub fn synthetic(obs: usize, act: usize, rows: usize, seed: u64) -> Self {
         let mut rng = Pcg64::seed_from_u64(seed);
         let mut normal =
             |n: usize| -> Vec<f32> { (0..n).map(|_| rng.sample(StandardNormal)).collect() };
-        let (es, es2, rs, rs2) = (
-            normal(b * obs),
-            normal(b * obs),
-            normal(b * obs),
-            normal(b * obs),
+        let (expert_s, expert_s2, rb_s, rb_s2) = (
+            normal(rows * obs),
+            normal(rows * obs),
+            normal(rows * obs),
+            normal(rows * obs),
         );
         let mut rng = Pcg64::seed_from_u64(seed.wrapping_add(1));
         let mut unif =
             |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
-        let (ea, ra, ca) = (unif(b * act), unif(b * act), unif(b * act));
-        let mut ss = rs.clone();
-        for row in ss.chunks_exact_mut(obs.max(1)) {
+        let (expert_a, rb_a, expert_contrast_a) =
+            (unif(rows * act), unif(rows * act), unif(rows * act));
+        let mut sac_s = rb_s.clone();
+        for row in sac_s.chunks_exact_mut(obs.max(1)) {
             if let Some(flag) = row.last_mut() {
                 *flag = 0.0;
             }
         }
-        SyntheticBatch {
-            es,
-            ea,
-            es2,
-            ca,
-            rs,
-            ra,
-            rs2,
-            ss,
+        BatchBuffers {
+            rows,
+            sac_a: rb_a.clone(),
+            sac_s2: rb_s2.clone(),
+            expert_s,
+            expert_a,
+            expert_s2,
+            expert_contrast_a,
+            rb_s,
+            rb_a,
+            rb_s2,
+            sac_s,
         }
+    }
+
+    /// BC has no replay data: the replay half mirrors the expert half (unused by its loss).
+    pub fn mirror_expert_into_replay(&mut self) {
+        self.rb_s.copy_from_slice(&self.expert_s);
+        self.rb_a.copy_from_slice(&self.expert_a);
+        self.rb_s2.copy_from_slice(&self.expert_s2);
     }
 
     pub fn batch(&self) -> Batch<'_> {
         Batch {
-            expert_s: &self.es,
-            expert_a: &self.ea,
-            expert_s2: &self.es2,
-            expert_contrast_a: &self.ca,
-            rb_s: &self.rs,
-            rb_a: &self.ra,
-            rb_s2: &self.rs2,
-            sac_s: &self.ss,
-            sac_a: &self.ra,
-            sac_s2: &self.rs2,
+            expert_s: &self.expert_s,
+            expert_a: &self.expert_a,
+            expert_s2: &self.expert_s2,
+            expert_contrast_a: &self.expert_contrast_a,
+            rb_s: &self.rb_s,
+            rb_a: &self.rb_a,
+            rb_s2: &self.rb_s2,
+            sac_s: &self.sac_s,
+            sac_a: &self.sac_a,
+            sac_s2: &self.sac_s2,
         }
     }
 }

@@ -105,7 +105,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let sel = select(&cfg, env.as_ref())?;
     let mut expert = Acc::default();
     let mut x = vec![0.0f32; pf.obs_dim + 1 + ad];
-    visit_steps(&sel, env.as_ref(), &pf.normalizer(), |step| {
+    visit_steps(&sel, env.as_ref(), &pf.normalizer, |step| {
         if step.part == 0 {
             let (s, a) = x.split_at_mut(pf.obs_dim + 1);
             s.copy_from_slice(step.obs);

@@ -44,7 +44,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     // [kept, dropped, other] × (Σ ν(s,a*), Σ ν(s,π), n)
     let mut acc = [(0.0f64, 0.0f64, 0usize); 3];
-    visit_steps(&sel, env.as_ref(), &pf.normalizer(), |step| {
+    visit_steps(&sel, env.as_ref(), &pf.normalizer, |step| {
         let (s, a) = x.split_at_mut(od + 1);
         s.copy_from_slice(step.obs);
         for (o, &v) in a.iter_mut().zip(step.action) {

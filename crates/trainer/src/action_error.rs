@@ -148,7 +148,7 @@ pub fn action_error(run_dir: &Path, policy: &Path, registry: &EnvRegistry) -> Re
     let mut act = vec![0.0f32; pf.act_dim];
     // [kept, dropped, other]: (sum of errors, states)
     let mut acc = [(0.0f64, 0usize); 3];
-    visit_steps(&sel, env.as_ref(), &pf.normalizer(), |step| {
+    visit_steps(&sel, env.as_ref(), &pf.normalizer, |step| {
         pf.actor.mode(step.obs, &mut act);
         let err: f64 = act
             .iter()

@@ -10,6 +10,7 @@ use crate::atomic;
 use crate::error::{Result, TrainError};
 use crate::metrics::LOSS_COLUMNS;
 use crate::replay::ReplayBuffer;
+use demos::Normalizer;
 use envs::EnvSnapshot;
 use rand_pcg::Pcg64;
 use serde::{Deserialize, Serialize};
@@ -71,8 +72,8 @@ pub struct Checkpoint {
     /// The resolved config YAML that produced this run.
     pub config_yaml: String,
     pub demos_sha256: String,
-    pub normalizer_shift: Vec<f32>,
-    pub normalizer_scale: Vec<f32>,
+    /// bincode writes it as its two vectors, as the checkpoints before it had them.
+    pub normalizer: Normalizer,
     pub learner: Learner,
     pub replay: ReplayBuffer,
     pub rng: Pcg64,
@@ -92,8 +93,7 @@ pub struct Checkpoint {
 pub(crate) struct CheckpointRef<'a> {
     pub config_yaml: &'a str,
     pub demos_sha256: &'a str,
-    pub normalizer_shift: &'a [f32],
-    pub normalizer_scale: &'a [f32],
+    pub normalizer: &'a Normalizer,
     pub learner: &'a Learner,
     pub replay: &'a ReplayBuffer,
     pub rng: &'a Pcg64,
@@ -137,8 +137,7 @@ impl Checkpoint {
         CheckpointRef {
             config_yaml: &self.config_yaml,
             demos_sha256: &self.demos_sha256,
-            normalizer_shift: &self.normalizer_shift,
-            normalizer_scale: &self.normalizer_scale,
+            normalizer: &self.normalizer,
             learner: &self.learner,
             replay: &self.replay,
             rng: &self.rng,
@@ -278,11 +277,12 @@ impl Checkpoint {
                 self.state.env_step
             ));
         }
-        if self.normalizer_shift.len() + 1 != s || self.normalizer_scale.len() + 1 != s {
+        let n = &self.normalizer;
+        if n.shift.len() + 1 != s || n.scale.len() + 1 != s {
             return Err(format!(
                 "normalizer has {}/{} entries, expected {}",
-                self.normalizer_shift.len(),
-                self.normalizer_scale.len(),
+                n.shift.len(),
+                n.scale.len(),
                 s - 1
             ));
         }

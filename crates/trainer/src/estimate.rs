@@ -12,7 +12,7 @@ use crate::config::Config;
 use crate::error::{Result, TrainError};
 use crate::registry::EnvRegistry;
 use sparsedice_core::Algo;
-use sparsedice_core::{Learner, SyntheticBatch};
+use sparsedice_core::{BatchBuffers, Learner};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
@@ -123,7 +123,7 @@ pub fn measure(cfg: &Config, registry: &EnvRegistry) -> Result<Rates> {
     let (obs_dim, act_dim) = (env.obs_dim(), env.act_dim());
     let s_dim = obs_dim + 1;
     let mut learner = Learner::new(cfg.algo, s_dim, act_dim, &cfg.learner, cfg.seed)?;
-    let data = SyntheticBatch::new(s_dim, act_dim, cfg.batch_size, 1);
+    let data = BatchBuffers::synthetic(s_dim, act_dim, cfg.batch_size, 1);
     let batch = data.batch();
     let update_s = timed(Duration::from_millis(250), 3, || {
         learner.update(&batch).map(|_| ()).map_err(TrainError::from)

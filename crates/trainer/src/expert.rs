@@ -4,125 +4,62 @@
 
 use crate::config::{Config, NormStats};
 use crate::error::{Result, TrainError};
-use demos::{EnvSpec, Normalizer};
+use demos::{EnvSpec, ExpertArrays, Normalizer};
 use rand::{Rng, RngExt};
+use sparsedice_core::BatchBuffers;
 use std::path::{Path, PathBuf};
 
-/// Expert transitions ready for the learner: normalized, `obs_dim` = env obs dim + 1.
+/// The expert side of a run: where the demonstrations came from, their normalizer, and the
+/// learner-ready rows (normalized, absorbing indicator appended, absorbing transitions added).
 #[derive(Clone, Debug)]
 pub struct ExpertData {
     pub path: PathBuf,
     pub sha256: String,
     pub trajectories_in_file: usize,
-    /// Examples the sampler kept (before absorbing transitions were added).
-    pub examples: usize,
-    pub obs_dim: usize,
-    pub act_dim: usize,
-    pub s: Vec<f32>,
-    pub a: Vec<f32>,
-    pub s2: Vec<f32>,
-    /// The kept expert actions, from which the contrast actions ã are drawn.
-    pub action_pool: Vec<f32>,
     pub normalizer: Normalizer,
+    pub arrays: ExpertArrays,
 }
 
 impl ExpertData {
     /// Rows (absorbing transitions included).
     pub fn len(&self) -> usize {
-        self.a.len() / self.act_dim
+        self.arrays.len
     }
 
     pub fn is_empty(&self) -> bool {
-        self.a.is_empty()
+        self.arrays.len == 0
+    }
+
+    /// Examples the sampler kept (before absorbing transitions were added).
+    pub fn examples(&self) -> usize {
+        self.arrays.len - self.arrays.absorbing_rows
     }
 
     /// Row `i` as (s, a, s′).
     pub fn row(&self, i: usize) -> (&[f32], &[f32], &[f32]) {
-        let (od, ad) = (self.obs_dim, self.act_dim);
+        let x = &self.arrays;
+        let (od, ad) = (x.obs_dim, x.act_dim);
         (
-            &self.s[i * od..(i + 1) * od],
-            &self.a[i * ad..(i + 1) * ad],
-            &self.s2[i * od..(i + 1) * od],
+            &x.states[i * od..(i + 1) * od],
+            &x.actions[i * ad..(i + 1) * ad],
+            &x.next_states[i * od..(i + 1) * od],
         )
     }
 
     /// Fill an expert batch (rows uniformly with replacement) and the contrast actions ã
     /// (drawn independently from the kept expert actions).
     pub fn sample<R: Rng>(&self, rng: &mut R, b: &mut BatchBuffers) {
-        let (od, ad, n) = (self.obs_dim, self.act_dim, self.len());
+        let x = &self.arrays;
+        let (od, ad, n) = (x.obs_dim, x.act_dim, x.len);
         for r in 0..b.rows {
             let i = rng.random_range(0..n);
-            b.expert_s[r * od..(r + 1) * od].copy_from_slice(&self.s[i * od..(i + 1) * od]);
-            b.expert_a[r * ad..(r + 1) * ad].copy_from_slice(&self.a[i * ad..(i + 1) * ad]);
-            b.expert_s2[r * od..(r + 1) * od].copy_from_slice(&self.s2[i * od..(i + 1) * od]);
-            let j = rng.random_range(0..self.action_pool.len() / ad);
+            let (s, a, s2) = self.row(i);
+            b.expert_s[r * od..(r + 1) * od].copy_from_slice(s);
+            b.expert_a[r * ad..(r + 1) * ad].copy_from_slice(a);
+            b.expert_s2[r * od..(r + 1) * od].copy_from_slice(s2);
+            let j = rng.random_range(0..x.action_pool.len() / ad);
             b.expert_contrast_a[r * ad..(r + 1) * ad]
-                .copy_from_slice(&self.action_pool[j * ad..(j + 1) * ad]);
-        }
-    }
-}
-
-/// Pre-allocated batch storage, reused by every update.
-#[derive(Clone, Debug)]
-pub struct BatchBuffers {
-    pub rows: usize,
-    pub expert_s: Vec<f32>,
-    pub expert_a: Vec<f32>,
-    pub expert_s2: Vec<f32>,
-    pub expert_contrast_a: Vec<f32>,
-    pub rb_s: Vec<f32>,
-    pub rb_a: Vec<f32>,
-    pub rb_s2: Vec<f32>,
-    /// DAC's SAC batch (expert examples and policy transitions together); empty otherwise.
-    pub sac_s: Vec<f32>,
-    pub sac_a: Vec<f32>,
-    pub sac_s2: Vec<f32>,
-}
-
-impl BatchBuffers {
-    pub fn new(rows: usize, obs_dim: usize, act_dim: usize) -> Self {
-        BatchBuffers {
-            rows,
-            expert_s: vec![0.0; rows * obs_dim],
-            expert_a: vec![0.0; rows * act_dim],
-            expert_s2: vec![0.0; rows * obs_dim],
-            expert_contrast_a: vec![0.0; rows * act_dim],
-            rb_s: vec![0.0; rows * obs_dim],
-            rb_a: vec![0.0; rows * act_dim],
-            rb_s2: vec![0.0; rows * obs_dim],
-            sac_s: Vec::new(),
-            sac_a: Vec::new(),
-            sac_s2: Vec::new(),
-        }
-    }
-
-    /// Also hold DAC's SAC batch.
-    pub fn with_sac(mut self, obs_dim: usize, act_dim: usize) -> Self {
-        self.sac_s = vec![0.0; self.rows * obs_dim];
-        self.sac_a = vec![0.0; self.rows * act_dim];
-        self.sac_s2 = vec![0.0; self.rows * obs_dim];
-        self
-    }
-
-    /// BC has no replay data: the replay half mirrors the expert half (unused by its loss).
-    pub fn mirror_expert_into_replay(&mut self) {
-        self.rb_s.copy_from_slice(&self.expert_s);
-        self.rb_a.copy_from_slice(&self.expert_a);
-        self.rb_s2.copy_from_slice(&self.expert_s2);
-    }
-
-    pub fn batch(&self) -> sparsedice_core::Batch<'_> {
-        sparsedice_core::Batch {
-            expert_s: &self.expert_s,
-            expert_a: &self.expert_a,
-            expert_s2: &self.expert_s2,
-            expert_contrast_a: &self.expert_contrast_a,
-            rb_s: &self.rb_s,
-            rb_a: &self.rb_a,
-            rb_s2: &self.rb_s2,
-            sac_s: &self.sac_s,
-            sac_a: &self.sac_a,
-            sac_s2: &self.sac_s2,
+                .copy_from_slice(&x.action_pool[j * ad..(j + 1) * ad]);
         }
     }
 }
@@ -218,13 +155,7 @@ pub fn load(cfg: &Config, env: &dyn envs::Env) -> Result<ExpertData> {
         path,
         sha256,
         trajectories_in_file: all.len(),
-        examples: set.len(),
-        obs_dim: arrays.obs_dim,
-        act_dim: arrays.act_dim,
-        s: arrays.states,
-        a: arrays.actions,
-        s2: arrays.next_states,
-        action_pool: arrays.action_pool,
         normalizer,
+        arrays,
     })
 }

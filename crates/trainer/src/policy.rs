@@ -25,19 +25,15 @@ pub struct PolicyFile {
     pub env_step: u64,
     pub update: u64,
     pub eval_return_mean: Option<f64>,
-    pub normalizer_shift: Vec<f32>,
-    pub normalizer_scale: Vec<f32>,
+    /// In the file as `normalizer_shift` and `normalizer_scale`.
+    #[serde(flatten, with = "prefix_normalizer")]
+    pub normalizer: Normalizer,
     pub actor: Actor,
 }
 
-impl PolicyFile {
-    pub fn normalizer(&self) -> Normalizer {
-        Normalizer {
-            shift: self.normalizer_shift.clone(),
-            scale: self.normalizer_scale.clone(),
-        }
-    }
+serde_with::with_prefix!(prefix_normalizer "normalizer_");
 
+impl PolicyFile {
     pub fn save(&self, path: &Path) -> Result<()> {
         let text = serde_json::to_string(self).map_err(|e| TrainError::Policy {
             path: path.to_path_buf(),
@@ -65,12 +61,12 @@ impl PolicyFile {
                 message: format!("format {} (this trainer reads {POLICY_FORMAT})", p.format),
             });
         }
-        if p.normalizer_shift.len() != p.obs_dim || p.normalizer_scale.len() != p.obs_dim {
+        if p.normalizer.shift.len() != p.obs_dim || p.normalizer.scale.len() != p.obs_dim {
             return Err(TrainError::Policy {
                 path: path.to_path_buf(),
                 message: format!(
                     "normalizer has {} entries, obs_dim is {}",
-                    p.normalizer_shift.len(),
+                    p.normalizer.shift.len(),
                     p.obs_dim
                 ),
             });

@@ -112,7 +112,8 @@ impl ReplayBuffer {
     /// Add `n` absorbing->absorbing transitions with uniform random actions in [-1, 1]
     /// (the reference samples the action space).
     pub fn push_absorbing<R: Rng>(&mut self, n: usize, rng: &mut R, action_scratch: &mut [f32]) {
-        let absorbing = absorbing_state(self.obs_dim);
+        let mut absorbing = vec![0.0; self.obs_dim];
+        demos::Normalizer::write_absorbing(&mut absorbing);
         for _ in 0..n {
             for x in action_scratch.iter_mut() {
                 *x = rng.random_range(-1.0f32..=1.0);
@@ -143,15 +144,6 @@ impl ReplayBuffer {
             &self.s2[i * od..(i + 1) * od],
         )
     }
-}
-
-/// The absorbing state: zeros with the indicator (last column) set.
-pub fn absorbing_state(obs_dim: usize) -> Vec<f32> {
-    let mut v = vec![0.0; obs_dim];
-    if let Some(last) = v.last_mut() {
-        *last = 1.0;
-    }
-    v
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use clap::{Parser, ValueEnum};
 use sparsedice_core::prof::{PHASES, flops};
-use sparsedice_core::{Algo, HyperParams, Learner, SyntheticBatch};
+use sparsedice_core::{Algo, BatchBuffers, HyperParams, Learner};
 
 #[derive(Clone, Copy, ValueEnum)]
 enum AlgoArg {
@@ -96,7 +96,7 @@ fn main() -> ExitCode {
         }
     };
     let b = a.batch;
-    let data = SyntheticBatch::new(obs, act, b, 1);
+    let data = BatchBuffers::synthetic(obs, act, b, 1);
     let batch = data.batch();
     for _ in 0..a.warmup {
         if let Err(e) = learner.update(&batch) {

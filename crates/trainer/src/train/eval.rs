@@ -141,7 +141,7 @@ pub fn eval_policy(
             ),
         });
     }
-    policy::evaluate(&pf.actor, env.as_mut(), &pf.normalizer(), episodes, seed).map_err(|e| {
+    policy::evaluate(&pf.actor, env.as_mut(), &pf.normalizer, episodes, seed).map_err(|e| {
         TrainError::Policy {
             path: policy_path.to_path_buf(),
             message: e.to_string(),

@@ -116,8 +116,7 @@ impl Run {
         let ck = CheckpointRef {
             config_yaml: &config_yaml,
             demos_sha256: &self.expert.sha256,
-            normalizer_shift: &self.expert.normalizer.shift,
-            normalizer_scale: &self.expert.normalizer.scale,
+            normalizer: &self.expert.normalizer,
             learner: &self.learner,
             replay: &self.replay,
             rng: &self.rng,
@@ -143,8 +142,7 @@ impl Run {
             env_step: self.state.env_step,
             update: self.learner.updates(),
             eval_return_mean: eval_return,
-            normalizer_shift: self.expert.normalizer.shift.clone(),
-            normalizer_scale: self.expert.normalizer.scale.clone(),
+            normalizer: self.expert.normalizer.clone(),
             actor: actor.clone(),
         }
     }

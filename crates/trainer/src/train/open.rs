@@ -220,7 +220,7 @@ fn write_meta(dir: &RunDir, cfg: &Config, env: &dyn Env, expert: &ExpertData) ->
         "demos_sha256": expert.sha256,
         "demos_trajectories_in_file": expert.trajectories_in_file,
         "num_trajectories": cfg.num_trajectories,
-        "expert_examples": expert.examples,
+        "expert_examples": expert.examples(),
         "expert_rows_with_absorbing": expert.len(),
         "started_unix": rundir::unix_time(),
         "command_line": std::env::args().collect::<Vec<_>>(),

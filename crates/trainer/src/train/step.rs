@@ -6,11 +6,11 @@ use super::eval::PendingEval;
 use super::{Outcome, TrainOptions};
 use crate::config::{Config, Exploration};
 use crate::error::{Result, TrainError};
-use crate::expert::{BatchBuffers, ExpertData, encode_obs};
+use crate::expert::{ExpertData, encode_obs};
 use crate::failpoint;
 use crate::metrics::LOSS_COLUMNS;
 use crate::policy;
-use crate::replay::{ReplayBuffer, absorbing_state};
+use crate::replay::ReplayBuffer;
 use crate::signals;
 use envs::Env;
 use indicatif::ProgressBar;
@@ -19,6 +19,7 @@ use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
 use serde_json::json;
 use sparsedice_core::Algo;
+use sparsedice_core::BatchBuffers;
 use std::path::Path;
 
 /// Step `run` to its `max_env_steps`, or until a signal or the test hook stops it.
@@ -31,12 +32,16 @@ pub(super) fn run_loop<'s>(
     scope: &'s std::thread::Scope<'s, '_>,
 ) -> Result<Outcome> {
     let cfg = run.cfg.clone();
-    let (s_dim, act_dim) = (run.expert.obs_dim, run.expert.act_dim);
+    let (s_dim, act_dim) = (run.expert.arrays.obs_dim, run.expert.arrays.act_dim);
     let bc = cfg.algo == Algo::Bc;
     let (center, half) = policy::action_affine(run.env.as_ref());
     let mut scratch = StepScratch {
         max_ep: run.env.max_episode_steps() as u64,
-        absorbing: absorbing_state(s_dim),
+        absorbing: {
+            let mut v = vec![0.0; s_dim];
+            demos::Normalizer::write_absorbing(&mut v);
+            v
+        },
         center,
         half,
         act: vec![0.0; act_dim],
@@ -310,7 +315,7 @@ fn sample_sac_batch(
     rng: &mut Pcg64,
     b: &mut BatchBuffers,
 ) {
-    let (od, ad) = (expert.obs_dim, expert.act_dim);
+    let (od, ad) = (expert.arrays.obs_dim, expert.arrays.act_dim);
     let (ne, total) = (expert.len(), expert.len() + replay.len());
     let n_expert = expert_fraction.map(|f| (f * b.rows as f64).round() as usize);
     for r in 0..b.rows {
@@ -343,16 +348,20 @@ mod tests {
             path: PathBuf::from("x.npz"),
             sha256: String::new(),
             trajectories_in_file: 1,
-            examples: ne,
-            obs_dim: od,
-            act_dim: ad,
-            s: vec![0.5; ne * od],
-            a: vec![1.0; ne * ad],
-            s2: vec![0.5; ne * od],
-            action_pool: vec![1.0; ne * ad],
             normalizer: demos::Normalizer {
                 shift: vec![0.0; od - 1],
                 scale: vec![1.0; od - 1],
+            },
+            arrays: demos::ExpertArrays {
+                obs_dim: od,
+                act_dim: ad,
+                len: ne,
+                states: vec![0.5; ne * od],
+                actions: vec![1.0; ne * ad],
+                next_states: vec![0.5; ne * od],
+                initial_states: vec![0.5; ne * od],
+                action_pool: vec![1.0; ne * ad],
+                absorbing_rows: 0,
             },
         };
         let mut replay = ReplayBuffer::new(od, ad, None, 0);
