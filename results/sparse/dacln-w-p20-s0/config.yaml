@@ -13,7 +13,7 @@ sampler:
   offset: random
 normalize_with: kept
 normalize_std_floor: 0.0
-max_env_steps: 20000
+max_env_steps: 100000
 updates_per_step: 5
 random_steps: 2000
 start_training: 1000
