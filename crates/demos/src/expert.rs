@@ -330,6 +330,13 @@ impl Normalizer {
         Ok(())
     }
 
+    /// The absorbing state of width `obs_dim` (indicator included).
+    pub fn absorbing_state(obs_dim: usize) -> Vec<f32> {
+        let mut v = vec![0.0; obs_dim];
+        Self::write_absorbing(&mut v);
+        v
+    }
+
     /// The absorbing state: zeros, indicator 1 (the last entry).
     pub fn write_absorbing(out: &mut [f32]) {
         out.fill(0.0);

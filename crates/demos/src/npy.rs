@@ -28,6 +28,15 @@ impl Values {
         self.len() == 0
     }
 
+    /// Bytes per element in a file.
+    fn width(&self) -> usize {
+        match self {
+            Values::F32(_) => 4,
+            Values::F64(_) => 8,
+            Values::Bool(_) => 1,
+        }
+    }
+
     /// The numpy dtype string of these values as this crate writes them.
     pub fn descr(&self) -> &'static str {
         match self {
@@ -49,10 +58,7 @@ pub struct NpyArray {
 impl NpyArray {
     /// An array of `shape` (empty for a scalar); an error when the values do not fill it.
     pub fn new(shape: Vec<usize>, values: Values) -> Result<Self, String> {
-        let count = shape
-            .iter()
-            .try_fold(1usize, |acc, &d| acc.checked_mul(d))
-            .ok_or_else(|| format!("shape {shape:?} is too large"))?;
+        let count = element_count(&shape)?;
         if count != values.len() {
             return Err(format!(
                 "shape {shape:?} holds {count} values, {} given",
@@ -93,10 +99,8 @@ pub(crate) fn decode(bytes: &[u8]) -> Result<NpyArray, String> {
         _ => return Err(not_float()),
     };
     let shape = header.shape;
-    let need = shape
-        .iter()
-        .try_fold(1usize, |acc, &d| acc.checked_mul(d))
-        .and_then(|count| count.checked_mul(width))
+    let need = element_count(&shape)?
+        .checked_mul(width)
         .ok_or_else(|| format!("shape {shape:?} is too large"))?;
     if rest.len() < need {
         return Err(format!(
@@ -174,17 +178,13 @@ pub(crate) fn encode(a: &NpyArray) -> Vec<u8> {
         "{{'descr': '{}', 'fortran_order': False, 'shape': {dims}, }}",
         a.values.descr()
     );
-    let v1 = 10 + header.len() < usize::from(u16::MAX);
+    // v1's u16 length must hold the dict after up to 64 bytes of padding.
+    let v1 = 10 + header.len() + 64 <= usize::from(u16::MAX);
     let prefix = if v1 { 10 } else { 12 };
     let unpadded = prefix + header.len() + 1;
     header.push_str(&" ".repeat((64 - unpadded % 64) % 64));
     header.push('\n');
-    let width = match a.values {
-        Values::F32(_) => 4,
-        Values::F64(_) => 8,
-        Values::Bool(_) => 1,
-    };
-    let mut out = Vec::with_capacity(prefix + header.len() + width * a.values.len());
+    let mut out = Vec::with_capacity(prefix + header.len() + a.values.width() * a.values.len());
     out.extend_from_slice(b"\x93NUMPY");
     if v1 {
         out.extend_from_slice(&[1, 0]);
@@ -204,6 +204,14 @@ pub(crate) fn encode(a: &NpyArray) -> Vec<u8> {
         Values::Bool(v) => out.extend(v.iter().map(|&b| u8::from(b))),
     }
     out
+}
+
+/// The product of the dimensions, overflow-checked (1 for a scalar).
+fn element_count(shape: &[usize]) -> Result<usize, String> {
+    shape
+        .iter()
+        .try_fold(1usize, |acc, &d| acc.checked_mul(d))
+        .ok_or_else(|| format!("shape {shape:?} is too large"))
 }
 
 /// Reorders column-major (first index fastest) data into row-major.

@@ -112,8 +112,7 @@ impl ReplayBuffer {
     /// Add `n` absorbing->absorbing transitions with uniform random actions in [-1, 1]
     /// (the reference samples the action space).
     pub fn push_absorbing<R: Rng>(&mut self, n: usize, rng: &mut R, action_scratch: &mut [f32]) {
-        let mut absorbing = vec![0.0; self.obs_dim];
-        demos::Normalizer::write_absorbing(&mut absorbing);
+        let absorbing = demos::Normalizer::absorbing_state(self.obs_dim);
         for _ in 0..n {
             for x in action_scratch.iter_mut() {
                 *x = rng.random_range(-1.0f32..=1.0);

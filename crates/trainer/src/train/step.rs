@@ -37,11 +37,7 @@ pub(super) fn run_loop<'s>(
     let (center, half) = policy::action_affine(run.env.as_ref());
     let mut scratch = StepScratch {
         max_ep: run.env.max_episode_steps() as u64,
-        absorbing: {
-            let mut v = vec![0.0; s_dim];
-            demos::Normalizer::write_absorbing(&mut v);
-            v
-        },
+        absorbing: demos::Normalizer::absorbing_state(s_dim),
         center,
         half,
         act: vec![0.0; act_dim],
