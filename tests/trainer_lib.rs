@@ -479,6 +479,48 @@ fn normalization_from_kept_examples_or_dense_trajectories() {
 }
 
 #[test]
+fn ant_contact_forces_constant_in_the_examples_are_dropped() {
+    let root = sparsedice_tests::repo_root();
+    let mut cfg = Config::load(&root.join("configs/ant.yaml")).unwrap();
+    cfg.demos_dir = sparsedice_tests::datasets_dir();
+    let env = trainer::EnvRegistry::builtin()
+        .make("Ant", &cfg.env_options)
+        .unwrap();
+    let keep = trainer::expert::load(&cfg, env.as_ref()).unwrap();
+    assert!(keep.dropped_dims.is_empty());
+    cfg.normalize_drop_constant = true;
+    let drop = trainer::expert::load(&cfg, env.as_ref()).unwrap();
+    // cfrc_ext of the torso and of every leg body but the four feet (6 values per body).
+    let expected: Vec<usize> = [27..51, 57..69, 75..87, 93..105]
+        .into_iter()
+        .flatten()
+        .collect();
+    assert_eq!(drop.dropped_dims, expected);
+    let od = drop.arrays.obs_dim;
+    for (r, (a, b)) in drop
+        .arrays
+        .states
+        .chunks_exact(od)
+        .zip(keep.arrays.states.chunks_exact(od))
+        .enumerate()
+    {
+        for d in 0..od {
+            if expected.contains(&d) {
+                assert_eq!(a[d], 0.0, "row {r} dim {d}");
+            } else {
+                assert_eq!(a[d], b[d], "row {r} dim {d}");
+            }
+        }
+    }
+    // The same dims of a state where the torso touches something normalize to 0 too.
+    let mut obs = vec![0.0f64; env.obs_dim()];
+    obs[27] = 50.0;
+    let mut x = vec![1.0f32; od];
+    drop.normalizer.observe(&obs, &mut x).unwrap();
+    assert_eq!(x[27], 0.0);
+}
+
+#[test]
 fn action_error_splits_kept_dropped_and_other_steps() {
     let dir = scratch("action_error");
     let cfg = point_config(&dir, "bc");

@@ -285,6 +285,31 @@ impl Normalizer {
         }
     }
 
+    /// Sets shift and scale to 0 in every dimension that takes one value over all rows of
+    /// `states` ([N, obs_dim], the rows the statistics came from), so that it normalizes to 0
+    /// for every state, the policy's included. Such a dimension tells the learner nothing about
+    /// the expert except that it never moves; kept, any state where it moves (Ant's contact
+    /// forces of the bodies other than the feet, 0 in every example) is told apart from the
+    /// expert's by that dimension alone. Returns the dropped dimensions, ascending.
+    pub fn drop_constant(&mut self, states: &[f32]) -> Result<Vec<usize>, DemoError> {
+        let od = self.obs_dim();
+        if od == 0 || states.is_empty() || !states.len().is_multiple_of(od) {
+            return Err(DemoError::Sampler(format!(
+                "cannot find constant dimensions of {} values as {od}-dim states",
+                states.len()
+            )));
+        }
+        let first = &states[..od];
+        let dropped: Vec<usize> = (0..od)
+            .filter(|&d| states.chunks_exact(od).all(|row| row[d] == first[d]))
+            .collect();
+        for &d in &dropped {
+            self.shift[d] = 0.0;
+            self.scale[d] = 0.0;
+        }
+        Ok(dropped)
+    }
+
     /// shift 0, scale 1.
     pub fn identity(obs_dim: usize) -> Self {
         Self {

@@ -128,6 +128,46 @@ fn std_floor_caps_the_scale_of_nearly_constant_dims_only() {
 }
 
 #[test]
+fn drop_constant_zeroes_exactly_the_dims_that_never_move() {
+    // 5 dims over 3 rows: dims 1 and 4 constant (4 at 0, 1 at 7), dim 3 varies by 1e-6 only.
+    let rows = [
+        0.0, 7.0, 1.0, 2.0, 0.0, //
+        1.0, 7.0, -1.0, 2.000001, 0.0, //
+        2.0, 7.0, 5.0, 2.0, 0.0,
+    ];
+    let base = Normalizer::from_states(&rows, 5).unwrap();
+    let mut n = base.clone();
+    assert_eq!(n.drop_constant(&rows).unwrap(), vec![1, 4]);
+    for d in [0, 2, 3] {
+        assert_eq!(
+            (n.shift[d], n.scale[d]),
+            (base.shift[d], base.scale[d]),
+            "dim {d}"
+        );
+    }
+    assert_eq!(
+        (n.shift[1], n.scale[1], n.shift[4], n.scale[4]),
+        (0.0, 0.0, 0.0, 0.0)
+    );
+    // A policy state that moves in the dropped dims normalizes to 0 there, and as before elsewhere.
+    let (mut x, mut y) = ([9.0f32; 6], [9.0f32; 6]);
+    n.observe(&[1.5, -40.0, 2.0, 2.5, 300.0], &mut x).unwrap();
+    base.observe(&[1.5, -40.0, 2.0, 2.5, 300.0], &mut y)
+        .unwrap();
+    assert_eq!([x[1], x[4], x[5]], [0.0, 0.0, 0.0]);
+    assert_eq!([x[0], x[2], x[3]], [y[0], y[2], y[3]]);
+    assert!(y[1].abs() > 1e4, "kept, the moved dim is far out: {}", y[1]);
+    // Nothing constant: nothing changes; ragged input is an error that says what it got.
+    let mut m = Normalizer::from_states(&rows[..10], 5).unwrap();
+    let before = m.clone();
+    let varied = [0.0, 1.0, 2.0, 3.0, 4.0, 1.0, 2.0, 3.0, 4.0, 5.0];
+    assert!(m.drop_constant(&varied).unwrap().is_empty());
+    assert_eq!(m, before);
+    let e = m.drop_constant(&rows[..7]).unwrap_err().to_string();
+    assert!(e.contains("7 values as 5-dim"), "{e}");
+}
+
+#[test]
 fn kept_terminal_steps_get_absorbing_transitions() {
     let all = read_npz(&dataset("Ant"), &spec("Ant")).unwrap();
     // trajectory 10 terminated after 185 steps, 11 ran to the limit

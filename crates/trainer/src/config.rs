@@ -71,6 +71,9 @@ pub struct Config {
     /// Standard deviations below this count as this in the observation statistics (scale
     /// ≤ 1 / (floor + 1e-3)); 0 = the reference's 1 / (std + 1e-3) everywhere.
     pub normalize_std_floor: f64,
+    /// Map every state dimension that is constant in the statistics' rows to 0, for every
+    /// network and for acting (Ant's contact forces: 60 of its 111 dims are 0 in every example).
+    pub normalize_drop_constant: bool,
     /// Total environment steps (for `bc`: loop iterations, no env interaction).
     #[serde(deserialize_with = "count::u64")]
     pub max_env_steps: u64,
@@ -132,6 +135,7 @@ impl Default for Config {
             sampler: Sampler::Dense,
             normalize_with: NormStats::Kept,
             normalize_std_floor: 0.0,
+            normalize_drop_constant: false,
             max_env_steps: 100_000,
             updates_per_step: 5,
             random_steps: 2000,

@@ -6,7 +6,7 @@ use trainer::Config;
 
 /// Keys added after some of the committed runs: their files lack these lines, and the default
 /// printed here is what those runs used.
-const ADDED_LATER: [&str; 9] = [
+const ADDED_LATER: [&str; 10] = [
     "  state_slope_weight: 0.0",
     "    bc_weight: 0.0",
     "    sac_expert_fraction: null",
@@ -16,6 +16,7 @@ const ADDED_LATER: [&str; 9] = [
     "    disc_pu_prior: 0.0",
     "    critic_layer_norm: false",
     "normalize_std_floor: 0.0",
+    "normalize_drop_constant: false",
 ];
 
 fn config_files(dir: &Path, out: &mut Vec<PathBuf>) {
