@@ -35,6 +35,7 @@ use crate::nn::{
     Mlp, col_sum_add, dot, layer_norm_backward_rows, layer_norm_rows, mlp_backward, relu_mask,
 };
 use crate::optim::{Adam, orth_reg, polyak};
+use crate::prof::{Clock, Phase, Prof};
 use crate::real::{Real, sigmoid};
 
 /// `float32` machine epsilon, the reference's guard on the mask sum.
@@ -930,6 +931,14 @@ pub struct DacWork {
     reward: Vec<f32>,
     bc: Option<ActorCache<f32>>,
     backup: Option<Box<DacState>>,
+    prof: Prof,
+}
+
+impl DacWork {
+    /// Seconds and GEMM flops per phase since these buffers were built (the `dac:` phases).
+    pub fn profile(&self) -> &Prof {
+        &self.prof
+    }
 }
 
 /// The borrowed learner state one DAC update needs.
@@ -1214,13 +1223,23 @@ impl DacState {
         let (sd, ad) = (actor.obs_dim(), actor.act_dim);
         let d0 = sd + ad;
         let n = batch.expert_a.len() / ad;
+        let mut clock = Clock::start();
         match work.backup.as_deref_mut() {
             Some(b) if b.disc.dims == self.disc.dims && b.q[0].dims == self.q[0].dims => {
                 self.copy_into(b)
             }
             _ => work.backup = Some(Box::new(self.clone())),
         }
-        let result = self.steps(actor, actor_opt, &knobs, batch, work, (n, sd, ad, d0));
+        work.prof.lap(Phase::DacBackup, &mut clock);
+        let result = self.steps(
+            actor,
+            actor_opt,
+            &knobs,
+            batch,
+            work,
+            (n, sd, ad, d0),
+            &mut clock,
+        );
         if result.is_err()
             && let Some(b) = work.backup.as_deref()
         {
@@ -1231,6 +1250,7 @@ impl DacState {
         check_net(&self.disc, step, "parameter disc")?;
         check_net(&self.q[0], step, "parameter q1")?;
         check_net(&self.q[1], step, "parameter q2")?;
+        work.prof.lap(Phase::DacAdamPolyak, &mut clock);
         Ok(stats)
     }
 
@@ -1242,6 +1262,7 @@ impl DacState {
         batch: &DacBatch<'_>,
         work: &mut DacWork,
         (n, sd, ad, d0): (usize, usize, usize, usize),
+        clock: &mut Clock,
     ) -> Result<DacStats, CoreError> {
         let (p, step) = (ctx.params, ctx.step);
         let mut stats = DacStats::default();
@@ -1291,7 +1312,9 @@ impl DacState {
         check_value(dl.gp, step, "loss term disc_gp")?;
         check_value(dl.state_slope, step, "loss term state_slope")?;
         check_net(g_disc, step, "gradient of disc_loss wrt disc")?;
+        work.prof.lap(Phase::DacDisc, clock);
         self.disc_opt.step(&mut self.disc.data, &g_disc.data);
+        work.prof.lap(Phase::DacAdamPolyak, clock);
 
         // 2. Rewards from the updated discriminator.
         self.logit_into(
@@ -1306,6 +1329,8 @@ impl DacState {
                 *r = p.reward.of_logit(*r);
             }
         }
+
+        work.prof.lap(Phase::DacReward, clock);
 
         // 3. Critics.
         let alpha = self.alpha();
@@ -1338,9 +1363,11 @@ impl DacState {
         for k in 0..2 {
             check_net(&g_q[k], step, "gradient of critic_loss wrt q")?;
         }
+        work.prof.lap(Phase::DacCritic, clock);
         for k in 0..2 {
             self.q_opt[k].step(&mut self.q[k].data, &g_q[k].data);
         }
+        work.prof.lap(Phase::DacAdamPolyak, clock);
         self.critic_steps = self.critic_steps.saturating_add(1);
 
         // 4. Actor and temperature, every `actor_update_freq` critic steps.
@@ -1379,6 +1406,7 @@ impl DacState {
             check_value(al.loss, step, "loss term pi_loss")?;
             check_value(al.alpha_loss, step, "loss term alpha_loss")?;
             check_net(g_pi, step, "gradient of pi_loss wrt pi")?;
+            work.prof.lap(Phase::DacActor, clock);
             actor_opt.step(&mut actor.net.data, &g_pi.data);
             if p.learn_alpha {
                 let mut la = [self.log_alpha];

@@ -443,12 +443,15 @@ impl Learner {
 
     /// Seconds spent per phase since the work buffers were built (named in `prof.rs`'s `PHASES`).
     pub fn profile(&self) -> Prof {
-        let Some(w) = self.work.as_deref() else {
-            return Prof::default();
-        };
-        let mut p = w.prof.clone();
-        if let Some(e) = &w.engine {
-            p.add(&e.profile());
+        let mut p = Prof::default();
+        if let Some(w) = self.work.as_deref() {
+            p.add(&w.prof);
+            if let Some(e) = &w.engine {
+                p.add(&e.profile());
+            }
+        }
+        if let Some(d) = self.dac_work.as_deref() {
+            p.add(d.profile());
         }
         p
     }

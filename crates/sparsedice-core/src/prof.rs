@@ -19,10 +19,16 @@ pub enum Phase {
     Gp2ndOrder = 9,
     NuParamGrads = 10,
     ReduceAdamPolyak = 11,
+    DacBackup = 12,
+    DacDisc = 13,
+    DacReward = 14,
+    DacCritic = 15,
+    DacActor = 16,
+    DacAdamPolyak = 17,
 }
 
 /// [`Phase`]s' labels, by `phase as usize`.
-pub const PHASES: [&str; 12] = [
+pub const PHASES: [&str; 18] = [
     "noise+inputs",
     "actor fwd",
     "nu fwd",
@@ -35,6 +41,12 @@ pub const PHASES: [&str; 12] = [
     "gp 2nd order",
     "nu param grads",
     "sum shards + adam + polyak",
+    "dac: state backup",
+    "dac: disc loss, GP, grads",
+    "dac: rewards (disc fwd)",
+    "dac: critic loss, grads",
+    "dac: actor loss, grads",
+    "dac: adam + polyak + checks",
 ];
 
 /// Seconds and GEMM flops spent per phase (shard 0's view for the parallel phases).

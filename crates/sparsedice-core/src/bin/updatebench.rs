@@ -171,6 +171,9 @@ fn main() -> ExitCode {
     println!("profile (ms per update; parallel phases as seen by shard 0):");
     for (i, p) in PHASES.iter().enumerate() {
         let dt = prof.secs[i] - prof0.secs[i];
+        if dt == 0.0 {
+            continue; // another algorithm's phase
+        }
         let gf = (prof.flops[i] - prof0.flops[i]) as f64 / n / 1e9;
         let rate = if dt > 0.0 { gf * n / dt } else { 0.0 };
         println!(
