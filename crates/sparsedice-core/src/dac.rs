@@ -1231,15 +1231,8 @@ impl DacState {
             _ => work.backup = Some(Box::new(self.clone())),
         }
         work.prof.lap(Phase::DacBackup, &mut clock);
-        let result = self.steps(
-            actor,
-            actor_opt,
-            &knobs,
-            batch,
-            work,
-            (n, sd, ad, d0),
-            &mut clock,
-        );
+        let result = self.steps(actor, actor_opt, &knobs, batch, work, (n, sd, ad, d0));
+        let mut clock = Clock::start();
         if result.is_err()
             && let Some(b) = work.backup.as_deref()
         {
@@ -1262,9 +1255,9 @@ impl DacState {
         batch: &DacBatch<'_>,
         work: &mut DacWork,
         (n, sd, ad, d0): (usize, usize, usize, usize),
-        clock: &mut Clock,
     ) -> Result<DacStats, CoreError> {
         let (p, step) = (ctx.params, ctx.step);
+        let clock = &mut Clock::start();
         let mut stats = DacStats::default();
         // 1. Discriminator.
         work.x_expert.resize(n * d0, 0.0);
