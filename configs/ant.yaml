@@ -1,16 +1,16 @@
-# Ant: the project's recommended method for sparse demonstrations, at the reference budgets
-# (1e5 env steps, 5 updates per step = 5e5 updates, hidden 256).
-# DAC (configs/ant-dac.yaml, the reference DAC of google-research value_dice) with
-# layer-normalized critics (learner.dac.critic_layer_norm): LN without gain or bias before
-# each hidden ReLU of both critics and their targets. Where the reference DAC fails, its
-# critics diverge first (Q far above what the reward can pay, the temperature rising); with
-# LN they do not. Measured in docs/RESULTS.md ("Sparse imitation"). One file away: the
-# reference DAC (ant-dac.yaml), the paper's SparseDice (ant-sparsedice-paper.yaml),
-# SparseDice with the state-slope penalty (ant-sparsedice.yaml), ValueDICE
-# (ant-valuedice.yaml) and BC (ant-bc.yaml).
+# Ant: the project's recommended method for sparse demonstrations is behaviour cloning here.
+# On Ant at Periodic(20) BC reaches 93% of the expert (3 seeds, 4481 ± 84, from 500 iterations
+# on), while DAC does not learn within 14–37k env steps, with or without layer-normalized
+# critics, a std floor or the constant contact-force dims dropped (docs/RESULTS.md, "Sparse
+# imitation"). On the other three envs the recommended method is DAC with layer-normalized
+# critics (configs/<env>.yaml), and BC gets 21% on Hopper: which learner wins depends on the
+# env, and each env's file says which. One file away: the reference DAC (ant-dac.yaml), the
+# paper's SparseDice (ant-sparsedice-paper.yaml), SparseDice with the state-slope penalty
+# (ant-sparsedice.yaml), ValueDICE (ant-valuedice.yaml) and BC at the reference budget
+# (ant-bc.yaml, 1e5 iterations).
 # Every key is documented in docs/trainer.md; omitted keys take their defaults.
 env: Ant
-algo: dac
+algo: bc
 seed: 0
 # data/demos/Ant-v2.npz, as written by `cargo xtask fetch-demos`; override with
 # --demos FILE or --demos-dir DIR (e.g. ../shared/experts/datasets).
@@ -19,31 +19,15 @@ num_trajectories: 10
 # Periodic(20) with a random offset per trajectory (as GAIL and DAC subsample): about 500
 # examples from 10 trajectories.
 sampler: {kind: periodic, t: 20, offset: random}
-max_env_steps: 1e5
+# BC needs no env interaction: env_step counts loop iterations of 5 updates each. 8000
+# iterations (40k updates, ~4 min on one core) is what was measured.
+max_env_steps: 8000
 updates_per_step: 5
-random_steps: 2000
-start_training: 1000
 batch_size: 256
-# DAC acts with samples of its policy (exploration: auto = sample for dac).
-exploration: auto
-absorbing_per_episode: 10
-eval_interval: 1000
+eval_interval: 500
 eval_episodes: 10
 checkpoint_interval: 10_000
 out_dir: runs
-learner:
-  # The actor's rate of the reference (its --actor_lr flag, shared with ValueDICE).
-  pi_lr: 1e-5
-  dac:
-    critic_lr: 1e-3
-    disc_lr: 1e-3
-    disc_gp_weight: 10
-    disc_hidden: 256
-    alpha_init: 0.1
-    alpha_lr: 1e-3
-    learn_alpha: true
-    target_entropy: null   # -|A|
-    actor_update_freq: 1
-    # The one change from the reference DAC.
-    critic_layer_norm: true
 env_options: {ant_contact_forces: true}   # the 111-dim ValueDICE Ant-v2 layout
+learner:
+  pi_lr: 1e-3

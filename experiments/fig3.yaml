@@ -1,6 +1,6 @@
 # Fig. 3 of the paper: SparseDice against ValueDICE under the same subsampling, with BC, DAC,
 # the project's short-run method (SparseDice + a penalty on ν's slope in the state) and the
-# recommended method (DAC with layer-normalized critics, configs/<env>.yaml) beside.
+# recommended method (configs/<env>.yaml: DAC with layer-normalized critics; BC on Ant) beside.
 # `trainer sweep experiments/fig3.yaml [--scale paper] [--jobs N] --results results`
 experiment: fig3
 title: "Fig. 3: SparseDice, ValueDICE, BC and DAC from 10 sparse trajectories"
@@ -27,7 +27,7 @@ labels:
   sparsedice-paper: SparseDice (paper)
   dac: DAC
   sparsedice: SparseDice + state slope
-  recommended: DAC + LN critics (recommended)
+  recommended: recommended (DAC + LN critics; BC on Ant)
   p20: Periodic(20), ≈500 examples
   p100: Periodic(100), ≈100 examples
   hopper: Hopper

@@ -427,8 +427,12 @@ fn shipped_configs_parse_and_validate() {
         "4 envs x (recommended, bc, valuedice, sparsedice, sparsedice-paper, dac) + quickstart"
     );
     // `<env>.yaml`, the recommended method: the reference DAC with layer-normalized critics,
-    // nothing else changed.
-    for env in ["hopper", "halfcheetah", "walker2d", "ant"] {
+    // nothing else changed; on Ant, BC as in ant-bc.yaml at the measured 8000 iterations.
+    let ant = Config::load(&dir.join("ant.yaml")).unwrap();
+    let mut bc = Config::load(&dir.join("ant-bc.yaml")).unwrap();
+    (bc.max_env_steps, bc.eval_interval) = (8000, 500);
+    assert_eq!(ant.to_yaml().unwrap(), bc.to_yaml().unwrap());
+    for env in ["hopper", "halfcheetah", "walker2d"] {
         let rec = Config::load(&dir.join(format!("{env}.yaml"))).unwrap();
         let mut dac = Config::load(&dir.join(format!("{env}-dac.yaml"))).unwrap();
         assert!(!dac.learner.dac_params().critic_layer_norm, "{env}");
@@ -481,7 +485,7 @@ fn normalization_from_kept_examples_or_dense_trajectories() {
 #[test]
 fn ant_contact_forces_constant_in_the_examples_are_dropped() {
     let root = sparsedice_tests::repo_root();
-    let mut cfg = Config::load(&root.join("configs/ant.yaml")).unwrap();
+    let mut cfg = Config::load(&root.join("configs/ant-dac.yaml")).unwrap();
     cfg.demos_dir = sparsedice_tests::datasets_dir();
     let env = trainer::EnvRegistry::builtin()
         .make("Ant", &cfg.env_options)
