@@ -491,7 +491,7 @@ fn ant_contact_forces_constant_in_the_examples_are_dropped() {
         .make("Ant", &cfg.env_options)
         .unwrap();
     let keep = trainer::expert::load(&cfg, env.as_ref()).unwrap();
-    assert!(keep.dropped_dims.is_empty());
+    assert!(keep.normalizer.zeroed_dims().is_empty());
     cfg.normalize_drop_constant = true;
     let drop = trainer::expert::load(&cfg, env.as_ref()).unwrap();
     // cfrc_ext of the torso and of every leg body but the four feet (6 values per body).
@@ -499,7 +499,7 @@ fn ant_contact_forces_constant_in_the_examples_are_dropped() {
         .into_iter()
         .flatten()
         .collect();
-    assert_eq!(drop.dropped_dims, expected);
+    assert_eq!(drop.normalizer.zeroed_dims(), expected);
     let od = drop.arrays.obs_dim;
     for (r, (a, b)) in drop
         .arrays

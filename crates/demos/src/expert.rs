@@ -211,6 +211,24 @@ pub struct ExpertArrays {
     pub absorbing_rows: usize,
 }
 
+/// Every state of `trajs`, row after row ([Σ T_i, obs_dim]): the rows of the dense statistics.
+pub fn stacked_states(trajs: &[Trajectory]) -> Result<Vec<f32>, DemoError> {
+    let first = trajs
+        .first()
+        .ok_or_else(|| DemoError::Sampler("no trajectories for statistics".into()))?;
+    if let Some(i) = trajs.iter().position(|t| t.obs_dim() != first.obs_dim()) {
+        return Err(DemoError::Trajectory(format!(
+            "trajectory {i} has {}-dim states, trajectory 0 has {}",
+            trajs[i].obs_dim(),
+            first.obs_dim()
+        )));
+    }
+    Ok(trajs
+        .iter()
+        .flat_map(|t| t.states().iter().copied())
+        .collect())
+}
+
 /// Per-dimension affine state normalization x' = (x + shift) · scale.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Normalizer {
@@ -257,21 +275,8 @@ impl Normalizer {
 
     /// The reference's statistics: over every state of the given (dense) trajectories.
     pub fn from_trajectories(trajs: &[Trajectory]) -> Result<Self, DemoError> {
-        let first = trajs
-            .first()
-            .ok_or_else(|| DemoError::Sampler("no trajectories for statistics".into()))?;
-        if let Some(i) = trajs.iter().position(|t| t.obs_dim() != first.obs_dim()) {
-            return Err(DemoError::Trajectory(format!(
-                "trajectory {i} has {}-dim states, trajectory 0 has {}",
-                trajs[i].obs_dim(),
-                first.obs_dim()
-            )));
-        }
-        let states: Vec<f32> = trajs
-            .iter()
-            .flat_map(|t| t.states().iter().copied())
-            .collect();
-        Self::from_states(&states, first.obs_dim())
+        let states = stacked_states(trajs)?;
+        Self::from_states(&states, trajs[0].obs_dim())
     }
 
     /// Counts every standard deviation below `floor` as `floor`: scale ≤ 1 / (floor + 1e-3).
@@ -308,6 +313,14 @@ impl Normalizer {
             self.scale[d] = 0.0;
         }
         Ok(dropped)
+    }
+
+    /// The dimensions [`Normalizer::drop_constant`] mapped to 0 (scale 0; no other scale is),
+    /// ascending.
+    pub fn zeroed_dims(&self) -> Vec<usize> {
+        (0..self.obs_dim())
+            .filter(|&d| self.scale[d] == 0.0)
+            .collect()
     }
 
     /// shift 0, scale 1.

@@ -28,7 +28,7 @@ mod trajectory;
 
 pub use env_name::{ENV_NAMES, KNOWN_ENVS, UnknownEnv, base_name, canonical_name};
 pub use error::DemoError;
-pub use expert::{ExpertArrays, ExpertSet, Normalizer};
+pub use expert::{ExpertArrays, ExpertSet, Normalizer, stacked_states};
 pub use npy::{NpyArray, Values};
 pub use npz::{read_npz, read_npz_arrays, read_npz_from, write_npz, write_npz_arrays};
 pub use sampler::{

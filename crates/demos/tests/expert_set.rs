@@ -138,6 +138,7 @@ fn drop_constant_zeroes_exactly_the_dims_that_never_move() {
     let base = Normalizer::from_states(&rows, 5).unwrap();
     let mut n = base.clone();
     assert_eq!(n.drop_constant(&rows).unwrap(), vec![1, 4]);
+    assert_eq!((n.zeroed_dims(), base.zeroed_dims()), (vec![1, 4], vec![]));
     for d in [0, 2, 3] {
         assert_eq!(
             (n.shift[d], n.scale[d]),

@@ -17,8 +17,6 @@ pub struct ExpertData {
     pub sha256: String,
     pub trajectories_in_file: usize,
     pub normalizer: Normalizer,
-    /// State dimensions the normalizer maps to 0 (`normalize_drop_constant`), ascending.
-    pub dropped_dims: Vec<usize>,
     pub arrays: ExpertArrays,
 }
 
@@ -151,27 +149,21 @@ pub fn load(cfg: &Config, env: &dyn envs::Env) -> Result<ExpertData> {
     let stats: &[f32] = match cfg.normalize_with {
         NormStats::Kept => set.states(),
         NormStats::Dense => {
-            dense = chosen
-                .iter()
-                .flat_map(|t| t.states().iter().copied())
-                .collect();
+            dense = demos::stacked_states(&chosen)?;
             &dense
         }
     };
     let mut normalizer = Normalizer::from_states(stats, set.obs_dim())?;
     normalizer.floor_std(cfg.normalize_std_floor);
-    let dropped_dims = if cfg.normalize_drop_constant {
-        normalizer.drop_constant(stats)?
-    } else {
-        Vec::new()
-    };
+    if cfg.normalize_drop_constant {
+        normalizer.drop_constant(stats)?;
+    }
     let arrays = set.to_training(&normalizer)?;
     Ok(ExpertData {
         path,
         sha256,
         trajectories_in_file: all.len(),
         normalizer,
-        dropped_dims,
         arrays,
     })
 }

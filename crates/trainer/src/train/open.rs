@@ -222,7 +222,7 @@ fn write_meta(dir: &RunDir, cfg: &Config, env: &dyn Env, expert: &ExpertData) ->
         "num_trajectories": cfg.num_trajectories,
         "expert_examples": expert.examples(),
         "expert_rows_with_absorbing": expert.len(),
-        "normalizer_dropped_dims": expert.dropped_dims,
+        "normalizer_dropped_dims": expert.normalizer.zeroed_dims(),
         "started_unix": rundir::unix_time(),
         "command_line": std::env::args().collect::<Vec<_>>(),
         "trainer_binary": trainer_binary(),

@@ -348,7 +348,6 @@ mod tests {
                 shift: vec![0.0; od - 1],
                 scale: vec![1.0; od - 1],
             },
-            dropped_dims: Vec::new(),
             arrays: demos::ExpertArrays {
                 obs_dim: od,
                 act_dim: ad,
