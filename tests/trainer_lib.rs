@@ -9,6 +9,11 @@ use trainer::{Checkpoint, Config, Outcome, TrainError, TrainOptions, train};
 
 /// A tiny run of `algo` on the Point env: 300 env steps, 2 updates per step, hidden 16.
 fn point_config(dir: &Path, algo: &str) -> Config {
+    point_config_with(dir, algo, "")
+}
+
+/// [`point_config`] with more `learner:` keys (`extra` is `key: value, ...`).
+fn point_config_with(dir: &Path, algo: &str, extra: &str) -> Config {
     let demos = dir.join("point.npz");
     if !demos.is_file() {
         write_point_demos(&demos, 12);
@@ -18,8 +23,9 @@ fn point_config(dir: &Path, algo: &str) -> Config {
          sampler: {{kind: periodic, t: 3, offset: random}}\n\
          max_env_steps: 300\nupdates_per_step: 2\nrandom_steps: 60\nstart_training: 50\n\
          batch_size: 16\neval_interval: 100\neval_episodes: 3\ncheckpoint_interval: 100\n\
-         learner: {{hidden: 16}}\n",
-        demos.display()
+         learner: {{hidden: 16{}{extra}}}\n",
+        demos.display(),
+        if extra.is_empty() { "" } else { ", " }
     );
     Config::from_yaml(&yaml, "point.yaml").unwrap()
 }
@@ -91,8 +97,12 @@ fn registered_env_trains_end_to_end() {
 /// Uninterrupted vs. stopped (mid-interval and at a checkpoint boundary) and resumed twice:
 /// final parameters, optimiser state, replay buffer and every deterministic metrics field equal.
 fn resume_matches(algo: &str) {
-    let dir = scratch(&format!("resume-{algo}"));
-    let cfg = point_config(&dir, algo);
+    resume_matches_with(algo, "");
+}
+
+fn resume_matches_with(algo: &str, extra: &str) {
+    let dir = scratch(&format!("resume-{algo}-{}", extra.len()));
+    let cfg = point_config_with(&dir, algo, extra);
     let reg = registry_with_point();
     let whole = dir.join("whole");
     train(&cfg, &opts(&whole), &reg).unwrap();
@@ -182,6 +192,58 @@ fn resume_is_bit_exact_dac() {
 #[test]
 fn resume_is_bit_exact_bc() {
     resume_matches("bc");
+}
+
+#[test]
+fn resume_is_bit_exact_dac_with_the_averaged_actor() {
+    resume_matches_with("dac", "actor_avg_rate: 0.05");
+}
+
+/// `actor_avg_rate`: the evaluation and the policy files are the averaged actor's, and the
+/// actor's own return (`eval_raw_return_mean`) is what the same run without averaging
+/// evaluates, row by row: averaging changes nothing of training.
+#[test]
+fn the_averaged_actor_is_evaluated_and_saved() {
+    let dir = scratch("actor-avg");
+    let reg = registry_with_point();
+    let (plain, avg) = (dir.join("plain"), dir.join("avg"));
+    train(&point_config(&dir, "dac"), &opts(&plain), &reg).unwrap();
+    let cfg = point_config_with(&dir, "dac", "actor_avg_rate: 0.05");
+    let out = train(&cfg, &opts(&avg), &reg).unwrap();
+    let Outcome::Completed { final_return, .. } = out else {
+        panic!("{out:?}")
+    };
+    let col = |h: &[String], name: &str| h.iter().position(|c| c == name).unwrap();
+    let (h, rows_plain) = trainer::metrics::read(&plain.join("metrics.csv")).unwrap();
+    let (_, rows_avg) = trainer::metrics::read(&avg.join("metrics.csv")).unwrap();
+    let (ev, raw) = (col(&h, "eval_return_mean"), col(&h, "eval_raw_return_mean"));
+    assert_eq!(rows_plain.len(), rows_avg.len());
+    for (p, a) in rows_plain.iter().zip(&rows_avg) {
+        assert!(p[raw].is_empty(), "no raw column without averaging");
+        assert_eq!(a[raw], p[ev], "step {}: the actor's own return", p[0]);
+        assert_eq!(a[1], p[1], "same updates");
+    }
+    let last = rows_avg.last().unwrap();
+    assert_eq!(last[ev], final_return.to_string());
+    assert_ne!(
+        last[ev], last[raw],
+        "after 500 updates the average is another policy"
+    );
+    // The saved policy is the average: it reproduces the evaluated return, not the raw one.
+    let r = trainer::eval_policy(
+        &avg.join("policy.json"),
+        None,
+        3,
+        4,
+        &Default::default(),
+        &reg,
+    )
+    .unwrap();
+    assert_eq!(r.summary().return_mean, final_return);
+    let ck = Checkpoint::load(&avg.join("checkpoint.bin")).unwrap();
+    let pf = trainer::PolicyFile::load(&avg.join("policy.json")).unwrap();
+    assert_eq!(&pf.actor, ck.learner.eval_actor());
+    assert_ne!(&pf.actor, ck.learner.actor());
 }
 
 /// A complete run trained longer (a raised `max_env_steps`) ends where a run with the longer

@@ -405,6 +405,11 @@ pub struct HyperParams {
     /// ValueDICE/SparseDice: replace the expert's Bellman pairs by discriminator-weighted
     /// replay pairs (`None` = off, the paper's objective).
     pub disc_ratio: Option<DiscRatioParams>,
+    /// Polyak rate of an averaged copy of the actor, stepped after every update; evaluation
+    /// and the policy files use it instead of the actor, which still acts and learns (0 = off).
+    /// The average over the last ~1/rate updates smooths the snapshot noise that makes single
+    /// deterministic evaluations fall while training goes on unharmed.
+    pub actor_avg_rate: f64,
 }
 
 impl Default for HyperParams {
@@ -435,6 +440,7 @@ impl Default for HyperParams {
             threads: 1,
             dac: None,
             disc_ratio: None,
+            actor_avg_rate: 0.0,
         }
     }
 }
@@ -542,6 +548,12 @@ impl HyperParams {
         }
         if !(self.tau > 0.0 && self.tau <= 1.0) {
             return bad("tau", format!("must be in (0, 1], got {}", self.tau));
+        }
+        if !(0.0..=1.0).contains(&self.actor_avg_rate) {
+            return bad(
+                "actor_avg_rate",
+                format!("must be in [0, 1] (0 = off), got {}", self.actor_avg_rate),
+            );
         }
         if self.hidden == 0 || self.hidden > MAX_HIDDEN {
             return bad(

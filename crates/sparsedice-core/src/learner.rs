@@ -253,6 +253,8 @@ pub struct Learner {
     dac: Option<DacState>,
     /// The density-ratio discriminator of `disc_ratio` (`None` when off).
     ratio: Option<RatioDisc>,
+    /// The Polyak-averaged actor of `actor_avg_rate` (`None` when off).
+    avg_pi: Option<Actor<f32>>,
     #[serde(skip)]
     work: Option<Box<Work>>,
     #[serde(skip)]
@@ -305,6 +307,7 @@ impl Learner {
             pi_opt: adam(pi.net.data.len(), hp.pi_lr),
             tgt_nu: nu.clone(),
             tgt_pi: pi.clone(),
+            avg_pi: (hp.actor_avg_rate > 0.0).then(|| pi.clone()),
             nu,
             pi,
             rng,
@@ -344,6 +347,20 @@ impl Learner {
         self.tgt_pi.check_shape("target actor", s, a, Some(h))?;
         self.pi_opt
             .check_len("actor optimizer", self.pi.net.data.len())?;
+        match (&self.avg_pi, self.hp.actor_avg_rate > 0.0) {
+            (Some(p), true) => p.check_shape("averaged actor", s, a, Some(h))?,
+            (None, false) => {}
+            (p, _) => {
+                return Err(CoreError::Shape {
+                    what: "learner".into(),
+                    why: format!(
+                        "actor_avg_rate {} but the averaged actor is {}",
+                        self.hp.actor_avg_rate,
+                        if p.is_some() { "present" } else { "missing" }
+                    ),
+                });
+            }
+        }
         let bn_len = bn::n_layers(self.hp.batch_norm) * 2 * h;
         for (what, v) in [
             ("nu batch norm", &self.nu_bn),
@@ -399,6 +416,15 @@ impl Learner {
     }
     pub fn actor(&self) -> &Actor {
         &self.pi
+    }
+    /// The actor to evaluate and save: the Polyak average of `actor_avg_rate` when it is on,
+    /// else the actor itself.
+    pub fn eval_actor(&self) -> &Actor {
+        self.avg_pi.as_ref().unwrap_or(&self.pi)
+    }
+    /// The Polyak-averaged actor (`None` when `actor_avg_rate` is 0).
+    pub fn averaged_actor(&self) -> Option<&Actor> {
+        self.avg_pi.as_ref()
     }
     pub fn nu(&self) -> &Mlp<f32> {
         &self.nu
@@ -557,9 +583,18 @@ impl Learner {
         self.work.as_deref_mut().expect("just built")
     }
 
-    /// One gradient update on `batch`. On `Err` the learner is unchanged (RNG included),
-    /// except for a non-finite *parameter* after the Adam step, which leaves the stepped state.
+    /// One gradient update on `batch`, then the averaged actor's Polyak step. On `Err` the
+    /// learner is unchanged (RNG included), except for a non-finite *parameter* after the Adam
+    /// step, which leaves the stepped state.
     pub fn update(&mut self, batch: &Batch) -> Result<UpdateStats, CoreError> {
+        let stats = self.step(batch)?;
+        if let Some(avg) = &mut self.avg_pi {
+            polyak(&mut avg.net.data, &self.pi.net.data, self.hp.actor_avg_rate);
+        }
+        Ok(stats)
+    }
+
+    fn step(&mut self, batch: &Batch) -> Result<UpdateStats, CoreError> {
         let b = self.check_batch(batch)?;
         let step = self.updates.saturating_add(1);
         let rng_before = self.rng.clone();

@@ -12,6 +12,13 @@ fn resume_is_bit_exact() {
         (Algo::SparseDice, hp()),
         (Algo::Dac, hp()),
         (Algo::SparseDice, hp_ratio()),
+        (
+            Algo::Dac,
+            sparsedice_core::HyperParams {
+                actor_avg_rate: 0.3,
+                ..hp()
+            },
+        ),
     ];
     for (algo, hp) in cases {
         let mut straight = learner(algo, &hp, 5);

@@ -482,6 +482,8 @@ mod tests {
                 "dac.disc_state_slope_weight",
             ),
             ("normalize_std_floor: -0.5", "normalize_std_floor"),
+            ("learner: {actor_avg_rate: -0.001}", "actor_avg_rate"),
+            ("learner: {actor_avg_rate: 2}", "actor_avg_rate"),
             (
                 "algo: dac\nlearner: {dac: {disc_pu_prior: 1.0}}",
                 "dac.disc_pu_prior",

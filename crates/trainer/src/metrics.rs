@@ -8,7 +8,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-pub const COLUMNS: [&str; 14] = [
+pub const COLUMNS: [&str; 15] = [
     "env_step",
     "update",
     "episodes",
@@ -23,6 +23,7 @@ pub const COLUMNS: [&str; 14] = [
     "env_warnings",
     "updates_per_s",
     "wall_s",
+    "eval_raw_return_mean",
 ];
 
 /// `losses.csv`: the mean of every loss term over the updates since the previous row
@@ -73,6 +74,9 @@ pub struct Row {
     /// Mean true return of the training episodes finished since the previous row.
     pub train_return_mean: Option<f64>,
     pub eval: EvalSummary,
+    /// With `learner.actor_avg_rate` on, `eval` is the averaged actor's; this is the mean
+    /// return of the actor itself on the same episodes (`None` when off).
+    pub eval_raw_return_mean: Option<f64>,
     /// Mean losses over the updates since the previous row.
     pub nu_loss: Option<f64>,
     pub pi_loss: Option<f64>,
@@ -132,6 +136,7 @@ impl Row {
             self.env_warnings.to_string(),
             format!("{:.1}", self.updates_per_s),
             format!("{:.3}", self.wall_s),
+            opt(self.eval_raw_return_mean),
         ]
     }
 
@@ -333,7 +338,7 @@ mod tests {
     fn legacy_lines(r: &Row) -> (String, String) {
         let e = &r.eval;
         let metrics = format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{:.3}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{:.3},{}\n",
             r.env_step,
             r.update,
             r.episodes,
@@ -347,7 +352,8 @@ mod tests {
             opt(r.pi_loss),
             r.env_warnings,
             r.updates_per_s,
-            r.wall_s
+            r.wall_s,
+            opt(r.eval_raw_return_mean)
         );
         let mut losses = format!("{},{}", r.env_step, r.update);
         for k in 0..LOSS_COLUMNS.len() - 2 {
@@ -380,6 +386,7 @@ mod tests {
                 update: i as u64 * 1000,
                 episodes: i as u64,
                 train_return_mean: (i % 2 == 0).then_some(x),
+                eval_raw_return_mean: (i % 3 == 1).then_some(y),
                 eval: EvalSummary {
                     return_mean: x,
                     return_std: y,

@@ -6,7 +6,7 @@ use trainer::Config;
 
 /// Keys added after some of the committed runs: their files lack these lines, and the default
 /// printed here is what those runs used.
-const ADDED_LATER: [&str; 10] = [
+const ADDED_LATER: [&str; 11] = [
     "  state_slope_weight: 0.0",
     "    bc_weight: 0.0",
     "    sac_expert_fraction: null",
@@ -17,6 +17,7 @@ const ADDED_LATER: [&str; 10] = [
     "    critic_layer_norm: false",
     "normalize_std_floor: 0.0",
     "normalize_drop_constant: false",
+    "  actor_avg_rate: 0.0",
 ];
 
 fn config_files(dir: &Path, out: &mut Vec<PathBuf>) {

@@ -109,6 +109,9 @@ pub fn params(l: &Learner) -> Vec<u32> {
     if let Some(r) = l.ratio_disc() {
         v.extend(r.net.data.iter().map(|x| x.to_bits()));
     }
+    if let Some(p) = l.averaged_actor() {
+        v.extend(p.net.data.iter().map(|x| x.to_bits()));
+    }
     v
 }
 

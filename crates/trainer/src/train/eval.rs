@@ -12,17 +12,18 @@ use sparsedice_core::Actor;
 use std::path::Path;
 use std::thread::ScopedJoinHandle;
 
+/// What an evaluation thread hands back: its env, and the evaluated actor's rollouts with the
+/// raw actor's when the evaluated one is its average.
+pub(super) type EvalOutput = (
+    Box<dyn Env>,
+    std::result::Result<(Rollouts, Option<Rollouts>), policy::RolloutError>,
+);
+
 /// A metrics row waiting for its evaluation (running on the second core).
 pub(super) struct PendingEval<'s> {
     pub row: Row,
     pub actor: Actor,
-    pub handle: ScopedJoinHandle<
-        's,
-        (
-            Box<dyn Env>,
-            std::result::Result<Rollouts, policy::RolloutError>,
-        ),
-    >,
+    pub handle: ScopedJoinHandle<'s, EvalOutput>,
 }
 
 impl Run {
@@ -45,6 +46,7 @@ impl Run {
             train_return_mean: (iv.train_episodes > 0)
                 .then(|| iv.train_return_sum / iv.train_episodes as f64),
             eval: Default::default(),
+            eval_raw_return_mean: None,
             nu_loss: per_update("nu_loss"),
             pi_loss: per_update("pi_loss"),
             env_warnings: iv.env_warnings,
@@ -71,10 +73,14 @@ impl Run {
             .join()
             .map_err(|_| self.diverged("evaluation thread panicked".into()))?;
         *eval_env = Some(env);
-        let rollouts = result.map_err(|e| self.diverged(e.to_string()))?;
+        let (rollouts, raw) = result.map_err(|e| self.diverged(e.to_string()))?;
         let mut row = p.row;
         row.eval = rollouts.summary();
         row.env_warnings += rollouts.warnings;
+        if let Some(raw) = raw {
+            row.eval_raw_return_mean = Some(raw.summary().return_mean);
+            row.env_warnings += raw.warnings;
+        }
         if !row.eval.return_mean.is_finite() {
             return Err(self.diverged(format!("evaluation return is {}", row.eval.return_mean)));
         }

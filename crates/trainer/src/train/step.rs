@@ -54,11 +54,17 @@ pub(super) fn run_loop<'s>(
     let mut pending: Option<PendingEval<'s>> = None;
     let eval_seed = cfg.seed + 1;
 
-    // Spawn the evaluation of the current actor; its row is written when it is joined.
+    // Spawn the evaluation of the actor to evaluate (the averaged one when `actor_avg_rate` is
+    // on, and then the actor itself too, on the same episodes); its row is written when it is
+    // joined.
     let spawn_eval =
         |run: &mut Run, eval_env: &mut Option<Box<dyn Env>>| -> Option<PendingEval<'s>> {
             let row = run.take_row();
-            let actor = run.learner.actor().clone();
+            let actor = run.learner.eval_actor().clone();
+            let raw = run
+                .learner
+                .averaged_actor()
+                .map(|_| run.learner.actor().clone());
             let mut env = eval_env.take()?;
             let (a, norm, episodes) = (
                 actor.clone(),
@@ -67,6 +73,13 @@ pub(super) fn run_loop<'s>(
             );
             let handle = scope.spawn(move || {
                 let r = policy::evaluate(&a, env.as_mut(), &norm, episodes, eval_seed);
+                let r = match (r, raw) {
+                    (Ok(avg), Some(raw)) => {
+                        policy::evaluate(&raw, env.as_mut(), &norm, episodes, eval_seed)
+                            .map(|r| (avg, Some(r)))
+                    }
+                    (r, _) => r.map(|avg| (avg, None)),
+                };
                 (env, r)
             });
             Some(PendingEval { row, actor, handle })
