@@ -64,7 +64,8 @@ fn smoke(env: &str, obs_dim: u64) {
         "{env}: 2 updates per step from step 100 (inclusive)"
     );
     for (i, col) in header.iter().enumerate() {
-        if col != "train_return_mean" {
+        // Empty when no episode ended in the interval, and without `actor_avg_rate`.
+        if col != "train_return_mean" && col != "eval_raw_return_mean" {
             assert!(
                 !last[i].is_empty(),
                 "{env}: column {col} empty in the last row"
