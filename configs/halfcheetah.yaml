@@ -4,7 +4,10 @@
 # layer-normalized critics (learner.dac.critic_layer_norm): LN without gain or bias before
 # each hidden ReLU of both critics and their targets. Where the reference DAC fails, its
 # critics diverge first (Q far above what the reward can pay, the temperature rising); with
-# LN they do not. Measured in docs/RESULTS.md ("Sparse imitation"). One file away: the
+# LN they do not. Evaluation and the policy files use the Polyak average of the actor's
+# weights (learner.actor_avg_rate 2e-4: ~5000 updates = 1000 env steps); training is the same
+# bit for bit, and single deterministic evaluations fall less often. Measured in
+# docs/RESULTS.md ("Sparse imitation"). One file away: the
 # reference DAC (halfcheetah-dac.yaml), the paper's SparseDice (halfcheetah-sparsedice-paper.yaml),
 # SparseDice with the state-slope penalty (halfcheetah-sparsedice.yaml), ValueDICE
 # (halfcheetah-valuedice.yaml) and BC (halfcheetah-bc.yaml).
@@ -32,6 +35,7 @@ eval_episodes: 10
 checkpoint_interval: 10_000
 out_dir: runs
 learner:
+  actor_avg_rate: 2e-4
   # The actor's rate of the reference (its --actor_lr flag, shared with ValueDICE).
   pi_lr: 1e-5
   dac:
@@ -44,5 +48,5 @@ learner:
     learn_alpha: true
     target_entropy: null   # -|A|
     actor_update_freq: 1
-    # The one change from the reference DAC.
+    # The one change to training from the reference DAC.
     critic_layer_norm: true

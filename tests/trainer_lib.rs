@@ -489,7 +489,9 @@ fn shipped_configs_parse_and_validate() {
         "4 envs x (recommended, bc, valuedice, sparsedice, sparsedice-paper, dac) + quickstart"
     );
     // `<env>.yaml`, the recommended method: the reference DAC with layer-normalized critics,
-    // nothing else changed; on Ant, BC as in ant-bc.yaml at the measured 8000 iterations.
+    // evaluated through the averaged actor on HalfCheetah and Walker2d (Hopper's runs, stored
+    // by fig3 and frontier, predate the option), nothing else changed; on Ant, BC as in
+    // ant-bc.yaml at the measured 8000 iterations.
     let ant = Config::load(&dir.join("ant.yaml")).unwrap();
     let mut bc = Config::load(&dir.join("ant-bc.yaml")).unwrap();
     (bc.max_env_steps, bc.eval_interval) = (8000, 500);
@@ -499,6 +501,10 @@ fn shipped_configs_parse_and_validate() {
         let mut dac = Config::load(&dir.join(format!("{env}-dac.yaml"))).unwrap();
         assert!(!dac.learner.dac_params().critic_layer_norm, "{env}");
         dac.learner.dac.as_mut().unwrap().critic_layer_norm = true;
+        assert_eq!(dac.learner.actor_avg_rate, 0.0, "{env}");
+        if env != "hopper" {
+            dac.learner.actor_avg_rate = 2e-4;
+        }
         assert_eq!(rec.to_yaml().unwrap(), dac.to_yaml().unwrap(), "{env}");
     }
     let hopper = Config::load(&dir.join("hopper-sparsedice.yaml")).unwrap();
