@@ -263,6 +263,21 @@ pub struct Learner {
     dac_work: Option<Box<DacWork>>,
 }
 
+/// A deserialized learner holds an optional part exactly when its option is on.
+fn present_iff_on(option: &str, on: bool, part: &str, present: bool) -> Result<(), CoreError> {
+    if on == present {
+        return Ok(());
+    }
+    Err(CoreError::Shape {
+        what: "learner".into(),
+        why: format!(
+            "{option} {} but {part} is {}",
+            if on { "on" } else { "off" },
+            if present { "present" } else { "missing" }
+        ),
+    })
+}
+
 impl Learner {
     /// Orthogonal kernels, zero biases (ν: `[S+A] → H → H → 1`, no output bias; π:
     /// `S → H → H → 2A`), targets = copies, Adam moments zero; all from `seed`.
@@ -347,19 +362,14 @@ impl Learner {
         self.tgt_pi.check_shape("target actor", s, a, Some(h))?;
         self.pi_opt
             .check_len("actor optimizer", self.pi.net.data.len())?;
-        match (&self.avg_pi, self.hp.actor_avg_rate > 0.0) {
-            (Some(p), true) => p.check_shape("averaged actor", s, a, Some(h))?,
-            (None, false) => {}
-            (p, _) => {
-                return Err(CoreError::Shape {
-                    what: "learner".into(),
-                    why: format!(
-                        "actor_avg_rate {} but the averaged actor is {}",
-                        self.hp.actor_avg_rate,
-                        if p.is_some() { "present" } else { "missing" }
-                    ),
-                });
-            }
+        present_iff_on(
+            "actor_avg_rate",
+            self.hp.actor_avg_rate > 0.0,
+            "the averaged actor",
+            self.avg_pi.is_some(),
+        )?;
+        if let Some(p) = &self.avg_pi {
+            p.check_shape("averaged actor", s, a, Some(h))?;
         }
         let bn_len = bn::n_layers(self.hp.batch_norm) * 2 * h;
         for (what, v) in [
@@ -375,19 +385,14 @@ impl Learner {
         }
         self.nu_bn_opt
             .check_len("nu batch-norm optimizer", bn_len)?;
-        match (&self.ratio, &self.hp.disc_ratio) {
-            (Some(r), Some(p)) => r.check_shape(s, a, p)?,
-            (None, None) => {}
-            (r, _) => {
-                return Err(CoreError::Shape {
-                    what: "learner".into(),
-                    why: format!(
-                        "disc_ratio {} but its discriminator {}",
-                        if r.is_some() { "off" } else { "on" },
-                        if r.is_some() { "present" } else { "missing" }
-                    ),
-                });
-            }
+        present_iff_on(
+            "disc_ratio",
+            self.hp.disc_ratio.is_some(),
+            "its discriminator",
+            self.ratio.is_some(),
+        )?;
+        if let (Some(r), Some(p)) = (&self.ratio, &self.hp.disc_ratio) {
+            r.check_shape(s, a, p)?;
         }
         match (&self.dac, self.algo) {
             (Some(d), Algo::Dac) => d.check_shape(s, a, &self.hp, &self.hp.dac_params()),
