@@ -365,7 +365,7 @@ pub fn load(dir: &Path) -> Result<Figure, FigError> {
                 } else {
                     let per_seed = dirs
                         .iter()
-                        .map(|d| plot::read_curve(&d.join("metrics.csv"), &spec.x))
+                        .map(|d| plot::read_curve(&d.join("metrics.csv"), &spec.x, plot::RETURN))
                         .collect::<Result<Vec<_>, _>>()?;
                     let points = plot::combine(&per_seed);
                     if points.is_empty() {
@@ -390,7 +390,14 @@ pub fn load(dir: &Path) -> Result<Figure, FigError> {
                     curves.push((si, s.clone()));
                     (
                         Some(s),
-                        Some(table::row_of(&label, &dirs, expert, LAST, None)?),
+                        Some(table::row_of(
+                            &label,
+                            &dirs,
+                            plot::RETURN,
+                            expert,
+                            LAST,
+                            None,
+                        )?),
                     )
                 };
                 cells.push(Cell {

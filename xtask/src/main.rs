@@ -53,6 +53,10 @@ enum Task {
         /// x axis: a metrics.csv column, `update` or `env_step`.
         #[arg(long, default_value = "update")]
         x: String,
+        /// y axis: a metrics.csv column (`eval_raw_return_mean`: the actor itself beside an
+        /// averaged actor).
+        #[arg(long, default_value = xtask::plot::RETURN)]
+        y: String,
         /// Draw a dashed line at this return, labelled "expert".
         #[arg(long, value_name = "RETURN")]
         expert: Option<f64>,
@@ -77,6 +81,10 @@ enum Task {
         /// Cut every run at this env step (compare runs of different lengths at one budget).
         #[arg(long, value_name = "ENV_STEP")]
         until: Option<f64>,
+        /// The metrics.csv column tabulated (`eval_raw_return_mean`: the actor itself beside
+        /// an averaged actor).
+        #[arg(long, default_value = xtask::plot::RETURN)]
+        y: String,
     },
     /// Figures of the results store: for each results/<experiment>/<scale>/ (figure.json and
     /// one <run>/run.json per run), <experiment>-<scale>.svg, .png (2×) and .md in --out.
@@ -178,10 +186,16 @@ fn gen_bindings(header_dir: &Path, out: &Path, check: bool) -> ExitCode {
     }
 }
 
-fn plot(series: &[String], x: &str, expert: Option<f64>, title: &str, out: &Path) -> ExitCode {
+fn plot(
+    series: &[String],
+    (x, y): (&str, &str),
+    expert: Option<f64>,
+    title: &str,
+    out: &Path,
+) -> ExitCode {
     let loaded: Result<Vec<_>, _> = series
         .iter()
-        .map(|s| xtask::plot::load_series(s, x))
+        .map(|s| xtask::plot::load_series(s, x, y))
         .collect();
     let loaded = match loaded {
         Ok(l) => l,
@@ -213,19 +227,21 @@ fn main() -> ExitCode {
         Task::Plot {
             series,
             x,
+            y,
             expert,
             title,
             out,
-        } => plot(&series, &x, expert, &title, &out),
+        } => plot(&series, (&x, &y), expert, &title, &out),
         Task::Table {
             series,
             expert,
             last,
             until,
+            y,
         } => {
             let rows: Result<Vec<_>, _> = series
                 .iter()
-                .map(|s| xtask::table::load_row(s, expert, last, until))
+                .map(|s| xtask::table::load_row(s, &y, expert, last, until))
                 .collect();
             match rows {
                 Ok(rows) => {

@@ -31,10 +31,14 @@ pub struct Series {
     pub points: Vec<(f64, f64, f64, f64)>,
 }
 
-/// `(x, eval_return_mean)` rows of one metrics file.
-pub fn read_curve(metrics: &Path, x: &str) -> Result<Vec<(f64, f64)>, PlotError> {
+/// The column plotted and tabulated unless `--y` names another (e.g. `eval_raw_return_mean`,
+/// the actor's own return beside an averaged actor's).
+pub const RETURN: &str = "eval_return_mean";
+
+/// `(x, y)` rows of one metrics file.
+pub fn read_curve(metrics: &Path, x: &str, y: &str) -> Result<Vec<(f64, f64)>, PlotError> {
     let t = CsvFile::read(metrics)?;
-    let (cx, cy) = (t.column(x)?, t.column("eval_return_mean")?);
+    let (cx, cy) = (t.column(x)?, t.column(y)?);
     let mut out = Vec::with_capacity(t.rows.len());
     for i in 0..t.rows.len() {
         out.push((t.finite(i, cx)?, t.finite(i, cy)?));
@@ -52,14 +56,14 @@ pub fn read_curve(metrics: &Path, x: &str) -> Result<Vec<(f64, f64)>, PlotError>
 }
 
 /// Parse `LABEL=DIR[,DIR…]` and read the runs' curves into one series.
-pub fn load_series(spec: &str, x: &str) -> Result<Series, PlotError> {
+pub fn load_series(spec: &str, x: &str, y: &str) -> Result<Series, PlotError> {
     let (label, dirs) = spec
         .split_once('=')
         .filter(|(l, d)| !l.is_empty() && !d.is_empty())
         .ok_or_else(|| PlotError::Spec(spec.to_string()))?;
     let curves = dirs
         .split(',')
-        .map(|d| read_curve(&Path::new(d).join("metrics.csv"), x))
+        .map(|d| read_curve(&Path::new(d).join("metrics.csv"), x, y))
         .collect::<Result<Vec<_>, _>>()?;
     let points = combine(&curves);
     if points.is_empty() {
@@ -357,21 +361,21 @@ mod tests {
         )
         .unwrap();
         assert_eq!(
-            read_curve(&p, "update").unwrap(),
+            read_curve(&p, "update", RETURN).unwrap(),
             vec![(0.0, 6.0), (5.0, 7.5)]
         );
-        let s = load_series(&format!("run={}", d.display()), "env_step").unwrap();
+        let s = load_series(&format!("run={}", d.display()), "env_step", RETURN).unwrap();
         assert_eq!(s.points.len(), 3);
         let svg = render(&[s], &[(7.0, "expert".into())], "t", "env steps");
         assert_eq!(svg.matches("<polyline").count(), 1);
         assert!(svg.contains("expert") && svg.ends_with("</svg>\n"));
         std::fs::write(&p, "env_step,update,eval_return_mean\n0,0,NaN\n").unwrap();
-        let e = read_curve(&p, "update").unwrap_err().to_string();
+        let e = read_curve(&p, "update", RETURN).unwrap_err().to_string();
         assert!(e.contains("row 1") && e.contains("eval_return_mean"), "{e}");
-        let e = read_curve(&p, "episodes").unwrap_err().to_string();
+        let e = read_curve(&p, "episodes", RETURN).unwrap_err().to_string();
         assert!(e.contains("no `episodes` column"), "{e}");
         assert!(matches!(
-            load_series("nolabel", "update"),
+            load_series("nolabel", "update", RETURN),
             Err(PlotError::Spec(_))
         ));
     }

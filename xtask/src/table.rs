@@ -77,9 +77,11 @@ fn wall_minutes(metrics: &Path, until: Option<f64>) -> Result<f64, PlotError> {
     Ok(wall / 60.0)
 }
 
-/// Reads one `LABEL=DIR[,DIR…]` series, each run cut at env step `until` if given.
+/// Reads one `LABEL=DIR[,DIR…]` series (column `y` of each `metrics.csv`), each run cut at
+/// env step `until` if given.
 pub fn load_row(
     spec: &str,
+    y: &str,
     expert: f64,
     last: usize,
     until: Option<f64>,
@@ -89,7 +91,7 @@ pub fn load_row(
         .filter(|(l, d)| !l.is_empty() && !d.is_empty())
         .ok_or_else(|| PlotError::Spec(spec.to_string()))?;
     let dirs: Vec<&Path> = dirs.split(',').map(Path::new).collect();
-    row_of(label, &dirs, Some(expert), last, until)
+    row_of(label, &dirs, y, Some(expert), last, until)
 }
 
 /// The row of the runs in `dirs` (one per seed, at least one), each cut at env step `until`
@@ -98,6 +100,7 @@ pub fn load_row(
 pub fn row_of(
     label: &str,
     dirs: &[impl AsRef<Path>],
+    y: &str,
     expert: Option<f64>,
     last: usize,
     until: Option<f64>,
@@ -106,7 +109,7 @@ pub fn row_of(
     let mut walls = Vec::new();
     for d in dirs {
         let m = d.as_ref().join("metrics.csv");
-        let mut curve = read_curve(&m, "env_step")?;
+        let mut curve = read_curve(&m, "env_step", y)?;
         if let Some(u) = until {
             curve.retain(|p| p.0 <= u);
         }
@@ -192,6 +195,7 @@ pub fn render(rows: &[Row], expert: f64, last: usize) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plot::RETURN;
 
     fn run(dir: &Path, rows: &[(u64, f64, f64)]) {
         std::fs::create_dir_all(dir).unwrap();
@@ -225,7 +229,7 @@ mod tests {
             ],
         );
         let spec = format!("x={},{}", a.display(), b.display());
-        let r = load_row(&spec, 100.0, 2, None).unwrap();
+        let r = load_row(&spec, RETURN, 100.0, 2, None).unwrap();
         assert_eq!(r.last_means, vec![80.0, 60.0]);
         assert_eq!((r.finals.clone(), r.final_mean()), (vec![70.0, 30.0], 50.0));
         assert_eq!((r.bests.clone(), r.best()), (vec![90.0, 90.0], 90.0));
@@ -242,15 +246,50 @@ mod tests {
             "{t}"
         );
         assert!(matches!(
-            load_row("nolabel", 1.0, 1, None),
+            load_row("nolabel", RETURN, 1.0, 1, None),
             Err(PlotError::Spec(_))
         ));
         // Cut at env step 200: the last two evaluations are at 100 and 200, the wall time is
         // the one at 200.
-        let r = load_row(&spec, 100.0, 2, Some(250.0)).unwrap();
+        let r = load_row(&spec, RETURN, 100.0, 2, Some(250.0)).unwrap();
         assert_eq!(r.last_means, vec![70.0, 80.0]);
         assert_eq!(r.env_steps, 200.0);
         assert_eq!(r.wall_min, 2.0);
-        assert!(load_row(&spec, 100.0, 2, Some(-1.0)).is_err());
+        assert!(load_row(&spec, RETURN, 100.0, 2, Some(-1.0)).is_err());
+    }
+
+    #[test]
+    fn another_column_is_tabulated_and_a_missing_value_named() {
+        let tmp = tempfile::tempdir().unwrap();
+        let d = tmp.path().join("avg");
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(
+            d.join("metrics.csv"),
+            "env_step,eval_return_mean,wall_s,eval_raw_return_mean\n\
+             100,40,60,10\n200,80,120,30\n",
+        )
+        .unwrap();
+        let spec = format!("avg={}", d.display());
+        let avg = load_row(&spec, RETURN, 100.0, 2, None).unwrap();
+        let raw = load_row(&spec, "eval_raw_return_mean", 100.0, 2, None).unwrap();
+        assert_eq!((avg.last_means, raw.last_means), (vec![60.0], vec![20.0]));
+        assert_eq!((avg.late_min, raw.late_min), (40.0, 10.0));
+        // A run without the averaged actor leaves the column empty: named, not read as 0.
+        std::fs::write(
+            d.join("metrics.csv"),
+            "env_step,eval_return_mean,wall_s,eval_raw_return_mean\n100,40,60,\n",
+        )
+        .unwrap();
+        let e = load_row(&spec, "eval_raw_return_mean", 100.0, 2, None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("row 1") && e.contains("eval_raw_return_mean"),
+            "{e}"
+        );
+        let e = load_row(&spec, "nope", 100.0, 2, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no `nope` column"), "{e}");
     }
 }
