@@ -188,7 +188,8 @@ fn gen_bindings(header_dir: &Path, out: &Path, check: bool) -> ExitCode {
 
 fn plot(
     series: &[String],
-    (x, y): (&str, &str),
+    x: &str,
+    y: &str,
     expert: Option<f64>,
     title: &str,
     out: &Path,
@@ -231,7 +232,7 @@ fn main() -> ExitCode {
             expert,
             title,
             out,
-        } => plot(&series, (&x, &y), expert, &title, &out),
+        } => plot(&series, &x, &y, expert, &title, &out),
         Task::Table {
             series,
             expert,
