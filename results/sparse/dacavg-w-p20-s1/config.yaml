@@ -14,7 +14,7 @@ sampler:
 normalize_with: kept
 normalize_std_floor: 0.0
 normalize_drop_constant: false
-max_env_steps: 100000
+max_env_steps: 200000
 updates_per_step: 5
 random_steps: 2000
 start_training: 1000
