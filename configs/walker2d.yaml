@@ -1,5 +1,7 @@
-# Walker2d: the project's recommended method for sparse demonstrations, at the reference budgets
-# (1e5 env steps, 5 updates per step = 5e5 updates, hidden 256).
+# Walker2d: the project's recommended method for sparse demonstrations, at hidden 256 and 5
+# updates per env step, for 2e5 env steps (1e6 updates): twice the paper's reference budget.
+# Measured (two seeds): 89% of the expert over the last five evaluations at 2e5, 80% at 1e5
+# (`--set max_env_steps=1e5`); about 8.7 h per seed on one core of the 2-core dev VM.
 # DAC (configs/walker2d-dac.yaml, the reference DAC of google-research value_dice) with
 # layer-normalized critics (learner.dac.critic_layer_norm): LN without gain or bias before
 # each hidden ReLU of both critics and their targets. Where the reference DAC fails, its
@@ -22,7 +24,7 @@ num_trajectories: 10
 # Periodic(20) with a random offset per trajectory (as GAIL and DAC subsample): about 500
 # examples from 10 trajectories.
 sampler: {kind: periodic, t: 20, offset: random}
-max_env_steps: 1e5
+max_env_steps: 2e5
 updates_per_step: 5
 random_steps: 2000
 start_training: 1000

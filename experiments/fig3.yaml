@@ -53,6 +53,7 @@ scales:
     exclude:
       - {env: halfcheetah, method: dac}
       - {env: halfcheetah, method: recommended}
-  # The paper's: 4 envs, 10 seeds, 1e5 env steps × 5 updates at hidden 256 (the configs').
+  # The paper's: 4 envs, 10 seeds, 1e5 env steps × 5 updates at hidden 256 (the configs';
+  # the recommended method at its own budget: Walker2d's is 2e5, Ant's BC 8000 iterations).
   paper:
     seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]

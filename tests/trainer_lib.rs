@@ -490,8 +490,8 @@ fn shipped_configs_parse_and_validate() {
     );
     // `<env>.yaml`, the recommended method: the reference DAC with layer-normalized critics,
     // evaluated through the averaged actor on HalfCheetah and Walker2d (Hopper's runs, stored
-    // by fig3 and frontier, predate the option), nothing else changed; on Ant, BC as in
-    // ant-bc.yaml at the measured 8000 iterations.
+    // by fig3 and frontier, predate the option), nothing else changed but Walker2d's budget;
+    // on Ant, BC as in ant-bc.yaml at the measured 8000 iterations.
     let ant = Config::load(&dir.join("ant.yaml")).unwrap();
     let mut bc = Config::load(&dir.join("ant-bc.yaml")).unwrap();
     (bc.max_env_steps, bc.eval_interval) = (8000, 500);
@@ -504,6 +504,12 @@ fn shipped_configs_parse_and_validate() {
         assert_eq!(dac.learner.actor_avg_rate, 0.0, "{env}");
         if env != "hopper" {
             dac.learner.actor_avg_rate = 2e-4;
+        }
+        if env == "walker2d" {
+            // Walker2d's recommended budget is twice the reference's (measured: 80% at 1e5
+            // env steps, 89% at 2e5).
+            assert_eq!(dac.max_env_steps, 100_000);
+            dac.max_env_steps = 200_000;
         }
         assert_eq!(rec.to_yaml().unwrap(), dac.to_yaml().unwrap(), "{env}");
     }
