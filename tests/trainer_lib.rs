@@ -713,3 +713,49 @@ fn policy_snapshots_every_policy_interval() {
         "{e}"
     );
 }
+
+/// With `actor_avg_rate`, `policies/` keeps the actor itself beside each averaged snapshot
+/// (`policy-raw-*`): it is the policy behind `eval_raw_return_mean`, and the last one is the
+/// checkpoint's actor.
+#[test]
+fn raw_actor_snapshots_beside_the_averaged_ones() {
+    let dir = scratch("snapshots-raw");
+    let reg = registry_with_point();
+    let mut cfg = point_config_with(&dir, "dac", "actor_avg_rate: 0.05");
+    cfg.policy_interval = 100;
+    let run = dir.join("run");
+    train(&cfg, &opts(&run), &reg).unwrap();
+    let mut names: Vec<String> = std::fs::read_dir(run.join("policies"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    let steps = ["00000000", "00000100", "00000200", "00000300"];
+    let mut want: Vec<String> = steps.iter().map(|s| format!("policy-{s}.json")).collect();
+    want.extend(steps.iter().map(|s| format!("policy-raw-{s}.json")));
+    want.sort();
+    assert_eq!(names, want);
+    let col = |h: &[String], name: &str| h.iter().position(|c| c == name).unwrap();
+    let (h, rows) = trainer::metrics::read(&run.join("metrics.csv")).unwrap();
+    let (ev, raw_col) = (col(&h, "eval_return_mean"), col(&h, "eval_raw_return_mean"));
+    for (row, step) in rows.iter().zip(steps) {
+        let avg =
+            trainer::PolicyFile::load(&run.join(format!("policies/policy-{step}.json"))).unwrap();
+        let raw_path = run.join(format!("policies/policy-raw-{step}.json"));
+        let raw = trainer::PolicyFile::load(&raw_path).unwrap();
+        assert_eq!((raw.env_step, raw.update), (avg.env_step, avg.update));
+        assert_eq!(raw.eval_return_mean.unwrap().to_string(), row[raw_col]);
+        assert_eq!(avg.eval_return_mean.unwrap().to_string(), row[ev]);
+        // Rolled out on the evaluation's episodes, the raw file gives the raw column.
+        let r = trainer::eval_policy(&raw_path, None, 3, 4, &Default::default(), &reg).unwrap();
+        assert_eq!(
+            r.summary().return_mean.to_string(),
+            row[raw_col],
+            "step {step}"
+        );
+    }
+    let ck = Checkpoint::load(&run.join("checkpoint.bin")).unwrap();
+    let last = trainer::PolicyFile::load(&run.join("policies/policy-raw-00000300.json")).unwrap();
+    assert_eq!(&last.actor, ck.learner.actor());
+    assert_ne!(&last.actor, ck.learner.eval_actor());
+}

@@ -28,6 +28,9 @@ enum Cmd {
     Train(TrainArgs),
     /// Roll out an exported policy (policy.json) with deterministic actions.
     Eval(EvalArgs),
+    /// Average the weights of saved policies of one run (e.g. a window of `policies/`
+    /// snapshots) into one policy file.
+    Average(AverageArgs),
     /// A run's policy against the expert's actions: on the kept examples, the dropped steps of
     /// the same trajectories, and the file's other trajectories.
     ActionError(ActionErrorArgs),
@@ -213,6 +216,34 @@ struct EvalArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Args)]
+struct AverageArgs {
+    /// Policy files of one run (same env, normalizer and network), averaged uniformly.
+    #[arg(required = true)]
+    policies: Vec<PathBuf>,
+    /// Where to write the averaged policy file.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+}
+
+fn run_average(a: AverageArgs) -> Result<i32, TrainError> {
+    let files = a
+        .policies
+        .iter()
+        .map(|p| Ok((p.as_path(), trainer::PolicyFile::load(p)?)))
+        .collect::<Result<Vec<_>, TrainError>>()?;
+    let avg = trainer::policy::average(&files)?;
+    avg.save(&a.out)?;
+    println!(
+        "wrote {}: the average of {} policies (env step {}, update {})",
+        a.out.display(),
+        files.len(),
+        avg.env_step,
+        avg.update
+    );
+    Ok(0)
 }
 
 fn run_train(a: TrainArgs) -> Result<i32, TrainError> {
@@ -732,7 +763,7 @@ fn main() -> ExitCode {
     let read_only_sweep = |a: &SweepArgs| a.list || a.status || a.dry_run || a.slurm;
     if matches!(
         cli.cmd,
-        Some(Cmd::Eval(_) | Cmd::ActionError(_) | Cmd::Summary(_))
+        Some(Cmd::Eval(_) | Cmd::Average(_) | Cmd::ActionError(_) | Cmd::Summary(_))
     ) || matches!(&cli.cmd, Some(Cmd::Sweep(a)) if read_only_sweep(a))
     {
         default_sigpipe();
@@ -740,6 +771,7 @@ fn main() -> ExitCode {
     let result = match cli.cmd {
         Some(Cmd::Train(a)) => run_train(a),
         Some(Cmd::Eval(a)) => run_eval(a),
+        Some(Cmd::Average(a)) => run_average(a),
         Some(Cmd::ActionError(a)) => run_action_error(a),
         Some(Cmd::Summary(a)) => run_summary(a),
         Some(Cmd::Sweep(a)) => run_sweep(a),

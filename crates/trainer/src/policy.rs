@@ -86,6 +86,57 @@ impl PolicyFile {
     }
 }
 
+/// The uniform weight average of saved policies of one run (an average over a window of
+/// `policies/` snapshots, as in stochastic weight averaging). They must share the env, the
+/// normalizer and the actor's shapes; the result takes the last one's env step and update,
+/// and no evaluation return. Sums run in f64, in the order given.
+pub fn average(policies: &[(&Path, PolicyFile)]) -> Result<PolicyFile> {
+    let Some(((first_path, first), rest)) = policies.split_first() else {
+        return Err(TrainError::Policy {
+            path: "<average>".into(),
+            message: "no policy files to average".into(),
+        });
+    };
+    let mut sum: Vec<f64> = first.actor.net.data.iter().map(|&w| f64::from(w)).collect();
+    for (path, p) in rest {
+        let (pa, fa) = (&p.actor, &first.actor);
+        let differs = [
+            (p.env_id != first.env_id, "env"),
+            (p.algo != first.algo, "algo"),
+            (p.normalizer != first.normalizer, "observation normalizer"),
+            (
+                pa.net.dims != fa.net.dims || pa.net.out_bias != fa.net.out_bias,
+                "actor network",
+            ),
+            (
+                pa.act_dim != fa.act_dim
+                    || pa.log_std_min != fa.log_std_min
+                    || pa.log_std_max != fa.log_std_max,
+                "actor's action head",
+            ),
+        ];
+        if let Some((_, what)) = differs.iter().find(|(d, _)| *d) {
+            return Err(TrainError::Policy {
+                path: path.to_path_buf(),
+                message: format!(
+                    "its {what} differs from {}'s: only snapshots of one run can be averaged",
+                    first_path.display()
+                ),
+            });
+        }
+        for (s, &w) in sum.iter_mut().zip(&p.actor.net.data) {
+            *s += f64::from(w);
+        }
+    }
+    let n = policies.len() as f64;
+    let mut out = policies[policies.len() - 1].1.clone();
+    out.eval_return_mean = None;
+    for (o, s) in out.actor.net.data.iter_mut().zip(sum) {
+        *o = (s / n) as f32;
+    }
+    Ok(out)
+}
+
 /// Result of rolling a policy out.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rollouts {

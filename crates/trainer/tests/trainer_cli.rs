@@ -402,3 +402,83 @@ fn sigint_stops_a_sweep_and_every_running_run_checkpoints() {
     }
     assert!(!run(3).exists(), "no new run starts after the signal");
 }
+
+/// `trainer average`: the uniform weight average of a run's snapshots, computed here in f64
+/// independently; it rolls out; snapshots of another run (another normalizer) are refused with
+/// the file named.
+#[test]
+fn average_of_policy_snapshots() {
+    let dir = scratch("average");
+    let cfg = smoke_config(&dir, "Hopper", "sparsedice", 300);
+    let o = trainer(&[
+        "train",
+        cfg.to_str().unwrap(),
+        "--demos-dir",
+        &demos_dir_arg(),
+        "--set",
+        "policy_interval=100",
+        "--run-dir",
+        dir.join("run").to_str().unwrap(),
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let run = |args: &[&str]| Command::new(trainer_bin()).args(args).output().unwrap();
+    let snaps = dir.join("run/policies");
+    let files: Vec<PathBuf> = [100, 200, 300]
+        .iter()
+        .map(|s| snaps.join(format!("policy-{s:08}.json")))
+        .collect();
+    let out = dir.join("avg.json");
+    let mut args = vec!["average", "--out", out.to_str().unwrap()];
+    args.extend(files.iter().map(|f| f.to_str().unwrap()));
+    let o = run(&args);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let loaded: Vec<trainer::PolicyFile> = files
+        .iter()
+        .map(|f| trainer::PolicyFile::load(f).unwrap())
+        .collect();
+    let avg = trainer::PolicyFile::load(&out).unwrap();
+    assert_eq!((avg.env_step, avg.eval_return_mean), (300, None));
+    assert_eq!(avg.normalizer, loaded[0].normalizer);
+    let n = avg.actor.net.data.len();
+    assert_eq!(n, loaded[0].actor.net.data.len());
+    for i in 0..n {
+        let want = loaded
+            .iter()
+            .map(|p| f64::from(p.actor.net.data[i]))
+            .sum::<f64>()
+            / 3.0;
+        assert_eq!(avg.actor.net.data[i], want as f32, "weight {i}");
+    }
+    assert_ne!(
+        avg.actor, loaded[2].actor,
+        "snapshots that moved average to another net"
+    );
+    let o = run(&["eval", out.to_str().unwrap(), "--episodes", "1"]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    // One file averages to itself.
+    let o = run(&["average", "--out", out.to_str().unwrap(), args[3]]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    assert_eq!(
+        trainer::PolicyFile::load(&out).unwrap().actor,
+        loaded[0].actor
+    );
+    // A snapshot with another normalizer is another run's.
+    let mut other: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&files[1]).unwrap()).unwrap();
+    other["normalizer_shift"][0] = serde_json::json!(123.0);
+    let other_path = dir.join("other.json");
+    std::fs::write(&other_path, other.to_string()).unwrap();
+    let o = run(&[
+        "average",
+        "--out",
+        out.to_str().unwrap(),
+        args[3],
+        other_path.to_str().unwrap(),
+    ]);
+    let err = stderr(&o);
+    assert_ne!(code(&o), 0);
+    assert!(
+        err.contains("other.json") && err.contains("normalizer"),
+        "{err}"
+    );
+}

@@ -23,6 +23,8 @@ pub(super) type EvalOutput = (
 pub(super) struct PendingEval<'s> {
     pub row: Row,
     pub actor: Actor,
+    /// The actor itself when `actor` is its average (kept beside it in `policies/`).
+    pub raw_actor: Option<Actor>,
     pub handle: ScopedJoinHandle<'s, EvalOutput>,
 }
 
@@ -100,6 +102,13 @@ impl Run {
             let dir = self.dir.file("policies");
             std::fs::create_dir_all(&dir).map_err(|e| TrainError::io(&dir, e))?;
             pf.save(&dir.join(format!("policy-{:08}.json", row.env_step)))?;
+            // The actor itself too, so that other averages can be built and evaluated later
+            // from the same run (`eval_return_mean` is its own evaluation).
+            if let Some(raw) = &p.raw_actor {
+                let mut rf = self.policy_file(raw, row.eval_raw_return_mean);
+                (rf.env_step, rf.update) = (row.env_step, row.update);
+                rf.save(&dir.join(format!("policy-raw-{:08}.json", row.env_step)))?;
+            }
         }
         let msg = format!(
             "step {} | eval {:.1} ± {:.1} (len {:.0}) | best {:.1} | {:.0} upd/s",

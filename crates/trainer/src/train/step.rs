@@ -65,6 +65,7 @@ pub(super) fn run_loop<'s>(
                 .learner
                 .averaged_actor()
                 .map(|_| run.learner.actor().clone());
+            let raw_actor = raw.clone();
             let mut env = eval_env.take()?;
             let (a, norm, episodes) = (
                 actor.clone(),
@@ -82,7 +83,12 @@ pub(super) fn run_loop<'s>(
                 };
                 (env, r)
             });
-            Some(PendingEval { row, actor, handle })
+            Some(PendingEval {
+                row,
+                actor,
+                raw_actor,
+                handle,
+            })
         };
 
     if fresh {
