@@ -12,7 +12,9 @@ sampler:
   t: 20
   offset: random
 normalize_with: kept
-max_env_steps: 20000
+normalize_std_floor: 0.0
+normalize_drop_constant: false
+max_env_steps: 30000
 updates_per_step: 5
 random_steps: 2000
 start_training: 1000
@@ -43,6 +45,7 @@ learner:
   tau: 0.005
   nu_sigmoid: null
   gp_on: output
+  state_slope_weight: 0.0
   weights:
     expert_contrastive: 0.0
     rb_contrastive: 0.0
@@ -67,3 +70,11 @@ learner:
     learn_alpha: true
     target_entropy: null
     actor_update_freq: 1
+    bc_weight: 0.0
+    sac_expert_fraction: null
+    reward: logit
+    disc_state_slope_weight: 0.0
+    disc_pu_prior: 0.0
+    critic_layer_norm: false
+  disc_ratio: null
+  actor_avg_rate: 0.0
