@@ -63,6 +63,12 @@ impl Run {
         }
     }
 
+    /// Whether the evaluation at `env_step` also goes to `policies/` (`policy_interval`).
+    pub(super) fn keeps_policy_at(&self, env_step: u64) -> bool {
+        let every = self.cfg.policy_interval;
+        every > 0 && env_step.is_multiple_of(every)
+    }
+
     /// Wait for the pending evaluation, write its row and the policy files.
     pub(super) fn finish_eval(
         &mut self,
@@ -97,8 +103,7 @@ impl Run {
             pf.save(&self.dir.file("policy_best.json"))?;
         }
         pf.save(&self.dir.file("policy.json"))?;
-        let every = self.cfg.policy_interval;
-        if every > 0 && row.env_step.is_multiple_of(every) {
+        if self.keeps_policy_at(row.env_step) {
             let dir = self.dir.file("policies");
             std::fs::create_dir_all(&dir).map_err(|e| TrainError::io(&dir, e))?;
             pf.save(&dir.join(format!("policy-{:08}.json", row.env_step)))?;

@@ -65,7 +65,8 @@ pub(super) fn run_loop<'s>(
                 .learner
                 .averaged_actor()
                 .map(|_| run.learner.actor().clone());
-            let raw_actor = raw.clone();
+            // Kept for `policies/` only at the env steps that write it.
+            let raw_actor = raw.clone().filter(|_| run.keeps_policy_at(row.env_step));
             let mut env = eval_env.take()?;
             let (a, norm, episodes) = (
                 actor.clone(),
