@@ -759,3 +759,113 @@ fn raw_actor_snapshots_beside_the_averaged_ones() {
     assert_eq!(&last.actor, ck.learner.actor());
     assert_ne!(&last.actor, ck.learner.eval_actor());
 }
+
+/// `fork`: from a checkpoint kept mid-run, a fork that changes nothing is the run it leaves,
+/// bit for bit; one with the actor's rate at 0 shares the rows up to the fork and keeps the
+/// checkpoint's actor to the end while the critics go on; running it again resumes it; any
+/// other change, a used directory and a budget before the checkpoint are refused.
+#[test]
+fn a_fork_goes_on_from_a_checkpoint_with_other_rates() {
+    use trainer::fork::fork;
+    let dir = scratch("fork");
+    let reg = registry_with_point();
+    let cfg = point_config(&dir, "dac");
+    let src = dir.join("src");
+    let stop = TrainOptions {
+        stop_after_env_steps: Some(150),
+        ..opts(&src)
+    };
+    train(&cfg, &stop, &reg).unwrap();
+    let mid = dir.join("checkpoint-150.bin");
+    std::fs::copy(src.join("checkpoint.bin"), &mid).unwrap();
+    train(&cfg, &opts(&src), &reg).unwrap();
+
+    let same = dir.join("same");
+    let f = fork(&src, &mid, &same, &cfg).unwrap();
+    assert_eq!((f.env_step, f.changed.len(), f.existing), (150, 0, false));
+    let out = train(&cfg, &opts(&same), &reg).unwrap();
+    assert!(matches!(out, Outcome::Completed { .. }), "{out:?}");
+    let (la, ra, _) = learner_bytes(&src);
+    let (lb, rb, _) = learner_bytes(&same);
+    assert!(la == lb, "a fork without changes trains the same learner");
+    assert!(ra == rb, "a fork without changes fills the same replay");
+    assert_same_curves(&src, &same);
+
+    let mut slow = cfg.clone();
+    slow.learner.pi_lr = 0.0;
+    let frozen = dir.join("frozen");
+    let f = fork(&src, &mid, &frozen, &slow).unwrap();
+    assert_eq!(f.changed.len(), 1, "{:?}", f.changed);
+    assert!(
+        f.changed[0].starts_with("learner.pi_lr: "),
+        "{:?}",
+        f.changed
+    );
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(frozen.join("meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["forks"][0]["env_step"], 150);
+    assert_eq!(meta["forks"][0]["changed"][0], f.changed[0].as_str());
+    // Stopped and forked again with the same command: it resumes, not refuses.
+    let stop = TrainOptions {
+        stop_after_env_steps: Some(220),
+        ..opts(&frozen)
+    };
+    train(&slow, &stop, &reg).unwrap();
+    assert!(fork(&src, &mid, &frozen, &slow).unwrap().existing);
+    let out = train(&slow, &opts(&frozen), &reg).unwrap();
+    assert!(matches!(out, Outcome::Completed { .. }), "{out:?}");
+    let at_fork = Checkpoint::load(&mid).unwrap();
+    let end = Checkpoint::load(&frozen.join("checkpoint.bin")).unwrap();
+    let src_end = Checkpoint::load(&src.join("checkpoint.bin")).unwrap();
+    assert_eq!(end.state.env_step, 300);
+    assert_eq!(
+        end.learner.actor(),
+        at_fork.learner.actor(),
+        "pi_lr 0 froze the actor"
+    );
+    assert_ne!(src_end.learner.actor(), at_fork.learner.actor());
+    let critic = |c: &Checkpoint| c.learner.dac().unwrap().q[0].data.clone();
+    assert_ne!(
+        critic(&end),
+        critic(&at_fork),
+        "the critics went on learning"
+    );
+    let text = |d: &Path, f: &str| std::fs::read_to_string(d.join(f)).unwrap();
+    for file in ["metrics.csv", "losses.csv"] {
+        let (a, b) = (text(&src, file), text(&frozen, file));
+        let upto = |t: &str| t.lines().take(3).collect::<Vec<_>>().join("\n");
+        assert_eq!(
+            upto(&a),
+            upto(&b),
+            "{file}: header and rows at 0, 100 are the source's"
+        );
+        assert_eq!(a.lines().count(), b.lines().count(), "{file}: rows to 300");
+    }
+
+    let mut wider = cfg.clone();
+    wider.learner.hidden = 17;
+    let e = fork(&src, &mid, &dir.join("wider"), &wider)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("`learner.hidden`") && e.contains("may change only"),
+        "{e}"
+    );
+    assert!(
+        !dir.join("wider").exists(),
+        "nothing written for a refused fork"
+    );
+    let e = fork(&src, &mid, &same, &slow).unwrap_err().to_string();
+    assert!(e.contains("not a fork of"), "{e}");
+    let short = Config {
+        max_env_steps: 100,
+        ..cfg.clone()
+    };
+    let e = fork(&src, &mid, &dir.join("short"), &short)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("max_env_steps") && e.contains("env step 150"),
+        "{e}"
+    );
+}

@@ -986,6 +986,15 @@ pub struct DacBatch<'a> {
 }
 
 impl DacState {
+    /// Set the discriminator's, critics' and temperature's Adam rates (moments kept).
+    pub(crate) fn set_rates(&mut self, p: &DacParams) {
+        self.disc_opt.lr = p.disc_lr;
+        for o in &mut self.q_opt {
+            o.lr = p.critic_lr;
+        }
+        self.alpha_opt.lr = p.alpha_lr;
+    }
+
     /// Critics orthogonal (ReLU `[S+A] → H → H → 1`, as twin_sac), the discriminator Glorot
     /// (tanh `[S+A] → H_D → H_D → 1`, as RatioGANGP), targets = copies.
     pub fn new(

@@ -416,6 +416,57 @@ impl Learner {
     pub fn algo(&self) -> Algo {
         self.algo
     }
+
+    /// Change the rates of a trained learner, for a fork of its run: `nu_lr`, `pi_lr`,
+    /// `actor_avg_rate`, DAC's `critic_lr`, `disc_lr` and `alpha_lr`, and `disc_ratio.disc_lr`.
+    /// Every other field of `hp` must equal the learner's. Networks, Adam moments and the RNG
+    /// are kept; turning `actor_avg_rate` on starts the average at the actor, turning it off
+    /// drops it.
+    pub fn retune(&mut self, hp: &HyperParams) -> Result<(), CoreError> {
+        hp.validate_for(self.algo)?;
+        // `hp` with its rates put back to the learner's must be the learner's `hp`.
+        let mut rest = hp.clone();
+        rest.nu_lr = self.hp.nu_lr;
+        rest.pi_lr = self.hp.pi_lr;
+        rest.actor_avg_rate = self.hp.actor_avg_rate;
+        if self.algo == Algo::Dac {
+            let (old, mut new) = (self.hp.dac_params(), hp.dac_params());
+            (new.critic_lr, new.disc_lr, new.alpha_lr) = (old.critic_lr, old.disc_lr, old.alpha_lr);
+            if new != old {
+                return Err(CoreError::Config {
+                    field: "dac",
+                    why: "a fork may change DAC's rates (critic_lr, disc_lr, alpha_lr) only".into(),
+                });
+            }
+            rest.dac = self.hp.dac;
+        }
+        if let (Some(r), Some(old)) = (&mut rest.disc_ratio, &self.hp.disc_ratio) {
+            r.disc_lr = old.disc_lr;
+        }
+        if rest != self.hp {
+            return Err(CoreError::Config {
+                field: "hp",
+                why: "a fork may change the learning rates and actor_avg_rate only".into(),
+            });
+        }
+        self.nu_opt.lr = hp.nu_lr;
+        self.nu_bn_opt.lr = hp.nu_lr;
+        self.pi_opt.lr = hp.pi_lr;
+        if let Some(d) = &mut self.dac {
+            d.set_rates(&hp.dac_params());
+        }
+        if let (Some(r), Some(p)) = (&mut self.ratio, &hp.disc_ratio) {
+            r.set_rate(p.disc_lr);
+        }
+        match (hp.actor_avg_rate > 0.0, self.avg_pi.is_some()) {
+            (true, false) => self.avg_pi = Some(self.pi.clone()),
+            (false, true) => self.avg_pi = None,
+            _ => {}
+        }
+        self.hp = hp.clone();
+        Ok(())
+    }
+
     pub fn hp(&self) -> &HyperParams {
         &self.hp
     }

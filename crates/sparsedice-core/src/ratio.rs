@@ -116,6 +116,11 @@ fn concat(dst: &mut Vec<f32>, s: &[f32], a: &[f32], n: usize) {
 }
 
 impl RatioDisc {
+    /// Set the discriminator's Adam rate (moments kept).
+    pub(crate) fn set_rate(&mut self, lr: f64) {
+        self.opt.lr = lr;
+    }
+
     /// Glorot-uniform tanh MLP `[S+A] → H → H → 1` (as DAC's), Adam with the learner's betas.
     pub fn new(
         obs_dim: usize,

@@ -20,6 +20,7 @@ pub mod estimate;
 pub mod experiment;
 pub mod expert;
 mod failpoint;
+pub mod fork;
 pub mod lock;
 pub mod metrics;
 pub mod policy;

@@ -31,6 +31,9 @@ enum Cmd {
     /// Average the weights of saved policies of one run (e.g. a window of `policies/`
     /// snapshots) into one policy file.
     Average(AverageArgs),
+    /// Start a new run from a checkpoint of another with other rates (`--set
+    /// learner.pi_lr=2e-6`), and train it: a paired comparison from that step on.
+    Fork(ForkArgs),
     /// A run's policy against the expert's actions: on the kept examples, the dropped steps of
     /// the same trajectories, and the file's other trajectories.
     ActionError(ActionErrorArgs),
@@ -223,9 +226,77 @@ struct AverageArgs {
     /// Policy files of one run (same env, normalizer and network), averaged uniformly.
     #[arg(required = true)]
     policies: Vec<PathBuf>,
+    /// One weight per file, comma-separated, in the files' order (default: all equal); they are
+    /// normalized to sum to 1. Geometric weights `q^k` (k = 0 for the last file) over snapshots
+    /// S updates apart approximate a Polyak average of rate r = 1 − q^(1/S).
+    #[arg(long, value_delimiter = ',', value_name = "W1,W2,...")]
+    weights: Vec<f64>,
     /// Where to write the averaged policy file.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
+}
+
+#[derive(Args)]
+struct ForkArgs {
+    /// The run directory to fork: its metrics.csv and losses.csv up to the checkpoint begin
+    /// the fork's, and its meta.json carries over with a `forks` entry.
+    source: PathBuf,
+    /// The fork's run directory (new or empty; the same fork again resumes it).
+    #[arg(long, value_name = "DIR")]
+    run_dir: PathBuf,
+    /// A checkpoint of the source run to start from, e.g. a copy kept at an earlier env step
+    /// (default: SOURCE/checkpoint.bin).
+    #[arg(long, value_name = "FILE")]
+    checkpoint: Option<PathBuf>,
+    /// Changes to the source's config (YAML values): the rates `learner.pi_lr`,
+    /// `learner.nu_lr`, `learner.actor_avg_rate`, `learner.dac.{critic,disc,alpha}_lr`,
+    /// `learner.disc_ratio.disc_lr`, and `max_env_steps`, `checkpoint_interval`,
+    /// `policy_interval`, `demos_dir`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Override `demos_dir` (a directory with <Env>-v2.npz).
+    #[arg(long)]
+    demos_dir: Option<PathBuf>,
+    /// No progress bar (one line per evaluation on stderr instead).
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+fn run_fork(a: ForkArgs) -> Result<i32, TrainError> {
+    let checkpoint = a
+        .checkpoint
+        .unwrap_or_else(|| trainer::fork::default_checkpoint(&a.source));
+    let yaml = trainer::fork::source_config_yaml(&checkpoint)?;
+    let origin = format!("{} (config)", checkpoint.display());
+    let mut cfg = Config::from_yaml_with_overrides(&yaml, &origin, &a.set)?;
+    if let Some(d) = a.demos_dir {
+        cfg.demos_dir = d;
+    }
+    cfg.run_dir = Some(a.run_dir.clone());
+    let f = trainer::fork::fork(&a.source, &checkpoint, &a.run_dir, &cfg)?;
+    eprintln!(
+        "{} {} from {} at env step {}{}{}",
+        if f.existing {
+            "resuming the fork"
+        } else {
+            "forked"
+        },
+        a.run_dir.display(),
+        a.source.display(),
+        f.env_step,
+        if f.changed.is_empty() { "" } else { ": " },
+        f.changed.join("; ")
+    );
+    let opts = TrainOptions {
+        config_path: Some(a.run_dir.join("config.yaml")),
+        run_dir: Some(a.run_dir),
+        progress: !a.quiet,
+        log: true,
+        handle_signals: true,
+        stop_after_env_steps: None,
+        inject_nan_at_update: None,
+    };
+    report_outcome(trainer::train(&cfg, &opts, &EnvRegistry::builtin())?)
 }
 
 fn run_average(a: AverageArgs) -> Result<i32, TrainError> {
@@ -234,11 +305,20 @@ fn run_average(a: AverageArgs) -> Result<i32, TrainError> {
         .iter()
         .map(|p| Ok((p.as_path(), trainer::PolicyFile::load(p)?)))
         .collect::<Result<Vec<_>, TrainError>>()?;
-    let avg = trainer::policy::average(&files)?;
+    let avg = if a.weights.is_empty() {
+        trainer::policy::average(&files)?
+    } else {
+        trainer::policy::weighted_average(&files, &a.weights)?
+    };
     avg.save(&a.out)?;
     println!(
-        "wrote {}: the average of {} policies (env step {}, update {})",
+        "wrote {}: the {} average of {} policies (env step {}, update {})",
         a.out.display(),
+        if a.weights.is_empty() {
+            "uniform"
+        } else {
+            "weighted"
+        },
         files.len(),
         avg.env_step,
         avg.update
@@ -278,37 +358,40 @@ fn run_train(a: TrainArgs) -> Result<i32, TrainError> {
         stop_after_env_steps: a.stop_after_env_steps,
         inject_nan_at_update: a.inject_nan_at_update,
     };
-    Ok(
-        match trainer::train(&cfg, &opts, &EnvRegistry::builtin())? {
-            Outcome::Completed {
-                run_dir,
-                final_return,
-                best_return,
-            } => {
-                eprintln!(
-                    "done: {} (final eval return {final_return:.1}, best {best_return:.1})",
-                    run_dir.display()
-                );
-                exit_code::OK
-            }
-            Outcome::AlreadyComplete { run_dir } => {
-                eprintln!("{} is already complete; nothing to do", run_dir.display());
-                exit_code::OK
-            }
-            Outcome::Interrupted {
-                run_dir,
-                env_step,
-                signal,
-            } => {
-                let by = signal.map_or("stop_after_env_steps", trainer::signals::name);
-                eprintln!(
-                    "stopped by {by} at env step {env_step}; checkpoint in {}; rerun the same command to resume",
-                    run_dir.display()
-                );
-                exit_code::INTERRUPTED
-            }
-        },
-    )
+    report_outcome(trainer::train(&cfg, &opts, &EnvRegistry::builtin())?)
+}
+
+/// Say how a training run ended; its exit code.
+fn report_outcome(outcome: Outcome) -> Result<i32, TrainError> {
+    Ok(match outcome {
+        Outcome::Completed {
+            run_dir,
+            final_return,
+            best_return,
+        } => {
+            eprintln!(
+                "done: {} (final eval return {final_return:.1}, best {best_return:.1})",
+                run_dir.display()
+            );
+            exit_code::OK
+        }
+        Outcome::AlreadyComplete { run_dir } => {
+            eprintln!("{} is already complete; nothing to do", run_dir.display());
+            exit_code::OK
+        }
+        Outcome::Interrupted {
+            run_dir,
+            env_step,
+            signal,
+        } => {
+            let by = signal.map_or("stop_after_env_steps", trainer::signals::name);
+            eprintln!(
+                "stopped by {by} at env step {env_step}; checkpoint in {}; rerun the same command to resume",
+                run_dir.display()
+            );
+            exit_code::INTERRUPTED
+        }
+    })
 }
 
 fn run_eval(a: EvalArgs) -> Result<i32, TrainError> {
@@ -772,6 +855,7 @@ fn main() -> ExitCode {
         Some(Cmd::Train(a)) => run_train(a),
         Some(Cmd::Eval(a)) => run_eval(a),
         Some(Cmd::Average(a)) => run_average(a),
+        Some(Cmd::Fork(a)) => run_fork(a),
         Some(Cmd::ActionError(a)) => run_action_error(a),
         Some(Cmd::Summary(a)) => run_summary(a),
         Some(Cmd::Sweep(a)) => run_sweep(a),

@@ -87,18 +87,51 @@ impl PolicyFile {
 }
 
 /// The uniform weight average of saved policies of one run (an average over a window of
-/// `policies/` snapshots, as in stochastic weight averaging). They must share the env, the
-/// normalizer and the actor's shapes; the result takes the last one's env step and update,
-/// and no evaluation return. Sums run in f64, in the order given.
+/// `policies/` snapshots, as in stochastic weight averaging). See [`weighted_average`].
 pub fn average(policies: &[(&Path, PolicyFile)]) -> Result<PolicyFile> {
-    let Some(((first_path, first), rest)) = policies.split_first() else {
-        return Err(TrainError::Policy {
-            path: "<average>".into(),
-            message: "no policy files to average".into(),
-        });
+    weighted_average(policies, &vec![1.0; policies.len()])
+}
+
+/// The weighted average `Σ wᵢ θᵢ / Σ wᵢ` of the actor weights of saved policies of one run
+/// (e.g. geometric weights over `policy-raw-*` snapshots, which approximate a slower Polyak
+/// average after the fact). The weights must be finite, non-negative, one per policy, with a
+/// positive sum. The policies must share the env, the normalizer and the actor's shapes; the
+/// result takes the last one's env step and update, and no evaluation return. Sums run in
+/// f64, in the order given.
+pub fn weighted_average(policies: &[(&Path, PolicyFile)], weights: &[f64]) -> Result<PolicyFile> {
+    let bad = |message: String| TrainError::Policy {
+        path: "<average>".into(),
+        message,
     };
-    let mut sum: Vec<f64> = first.actor.net.data.iter().map(|&w| f64::from(w)).collect();
-    for (path, p) in rest {
+    let Some(((first_path, first), _)) = policies.split_first() else {
+        return Err(bad("no policy files to average".into()));
+    };
+    if weights.len() != policies.len() {
+        return Err(bad(format!(
+            "{} weights for {} policy files: give one weight per file",
+            weights.len(),
+            policies.len()
+        )));
+    }
+    if let Some((i, w)) = weights
+        .iter()
+        .enumerate()
+        .find(|(_, w)| !w.is_finite() || **w < 0.0)
+    {
+        return Err(bad(format!(
+            "weight {} (for {}) is {w}: weights must be finite and non-negative",
+            i + 1,
+            policies[i].0.display()
+        )));
+    }
+    let total: f64 = weights.iter().sum();
+    if total <= 0.0 {
+        return Err(bad(
+            "the weights sum to 0: at least one must be positive".into()
+        ));
+    }
+    let mut sum = vec![0.0f64; first.actor.net.data.len()];
+    for ((path, p), &wt) in policies.iter().zip(weights) {
         let (pa, fa) = (&p.actor, &first.actor);
         let differs = [
             (p.env_id != first.env_id, "env"),
@@ -125,14 +158,13 @@ pub fn average(policies: &[(&Path, PolicyFile)]) -> Result<PolicyFile> {
             });
         }
         for (s, &w) in sum.iter_mut().zip(&p.actor.net.data) {
-            *s += f64::from(w);
+            *s += wt * f64::from(w);
         }
     }
-    let n = policies.len() as f64;
     let mut out = policies[policies.len() - 1].1.clone();
     out.eval_return_mean = None;
     for (o, s) in out.actor.net.data.iter_mut().zip(sum) {
-        *o = (s / n) as f32;
+        *o = (s / total) as f32;
     }
     Ok(out)
 }

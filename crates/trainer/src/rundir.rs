@@ -147,19 +147,39 @@ pub fn config_difference(saved_yaml: &str, current: &Config) -> Result<Option<St
         })
     };
     let (a, b) = (to_value(&saved)?, to_value(current)?);
-    let (Value::Object(a), Value::Object(b)) = (a, b) else {
-        return Ok(None);
+    Ok(first_difference(&a, &b, "", &RESUME_FREE_KEYS)
+        .map(|(k, va, vb)| format!("`{k}`: run has {va}, config has {vb}")))
+}
+
+/// The first key (dotted, in sorted order) at which two JSON values differ, skipping the keys
+/// in `free`, with both values (`null` where a side lacks the key).
+pub fn first_difference(
+    a: &Value,
+    b: &Value,
+    at: &str,
+    free: &[&str],
+) -> Option<(String, Value, Value)> {
+    let (Value::Object(ma), Value::Object(mb)) = (a, b) else {
+        return (a != b).then(|| (at.to_string(), a.clone(), b.clone()));
     };
-    for (k, va) in &a {
-        if RESUME_FREE_KEYS.contains(&k.as_str()) {
-            continue;
+    let keys: std::collections::BTreeSet<&String> = ma.keys().chain(mb.keys()).collect();
+    keys.into_iter().find_map(|k| {
+        let path = if at.is_empty() {
+            k.clone()
+        } else {
+            format!("{at}.{k}")
+        };
+        if free.contains(&path.as_str()) {
+            return None;
         }
-        let vb = b.get(k).unwrap_or(&Value::Null);
-        if va != vb {
-            return Ok(Some(format!("`{k}`: run has {va}, config has {vb}")));
-        }
-    }
-    Ok(None)
+        let null = Value::Null;
+        first_difference(
+            ma.get(k).unwrap_or(&null),
+            mb.get(k).unwrap_or(&null),
+            &path,
+            free,
+        )
+    })
 }
 
 /// Git revision of the source tree the binary was built from.

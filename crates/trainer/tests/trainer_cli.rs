@@ -403,8 +403,8 @@ fn sigint_stops_a_sweep_and_every_running_run_checkpoints() {
     assert!(!run(3).exists(), "no new run starts after the signal");
 }
 
-/// `trainer average`: the uniform weight average of a run's snapshots, computed here in f64
-/// independently; it rolls out; snapshots of another run (another normalizer) are refused with
+/// `trainer average`: the uniform and the weighted average of a run's snapshots, computed here
+/// in f64 independently; it rolls out; bad weights are refused; snapshots of another run (another normalizer) are refused with
 /// the file named.
 #[test]
 fn average_of_policy_snapshots() {
@@ -462,6 +462,43 @@ fn average_of_policy_snapshots() {
         trainer::PolicyFile::load(&out).unwrap().actor,
         loaded[0].actor
     );
+    // Weights: Σ wᵢθᵢ / Σ wᵢ, in the files' order.
+    let weighted = dir.join("weighted.json");
+    let mut wargs = vec![
+        "average",
+        "--out",
+        weighted.to_str().unwrap(),
+        "--weights",
+        "1,2,4",
+    ];
+    wargs.extend(files.iter().map(|f| f.to_str().unwrap()));
+    let o = run(&wargs);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let wavg = trainer::PolicyFile::load(&weighted).unwrap();
+    for i in 0..n {
+        let want = [1.0, 2.0, 4.0]
+            .iter()
+            .zip(&loaded)
+            .map(|(w, p)| w * f64::from(p.actor.net.data[i]))
+            .sum::<f64>()
+            / 7.0;
+        assert_eq!(wavg.actor.net.data[i], want as f32, "weighted, weight {i}");
+    }
+    assert_ne!(
+        wavg.actor, avg.actor,
+        "unequal weights give another average"
+    );
+    for (weights, says) in [
+        ("1,2", "2 weights for 3 policy files"),
+        ("1,-1,1", "must be finite and non-negative"),
+        ("0,0,0", "sum to 0"),
+    ] {
+        wargs[4] = weights;
+        let o = run(&wargs);
+        let err = stderr(&o);
+        assert_ne!(code(&o), 0, "--weights {weights} is refused");
+        assert!(err.contains(says), "--weights {weights}: {err}");
+    }
     // A snapshot with another normalizer is another run's.
     let mut other: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&files[1]).unwrap()).unwrap();
@@ -481,4 +518,66 @@ fn average_of_policy_snapshots() {
         err.contains("other.json") && err.contains("normalizer"),
         "{err}"
     );
+}
+
+/// `trainer fork`: the source's config from its checkpoint with the `--set` rates, trained on
+/// in a new run directory; a key a fork may not change is refused, named.
+#[test]
+fn fork_from_the_command_line() {
+    let dir = scratch("fork-cli");
+    let cfg = smoke_config(&dir, "Hopper", "dac", 200);
+    let (src, forked) = (dir.join("run"), dir.join("fork"));
+    let o = trainer(&[
+        "train",
+        cfg.to_str().unwrap(),
+        "--demos-dir",
+        &demos_dir_arg(),
+        "--run-dir",
+        src.to_str().unwrap(),
+    ]);
+    assert_eq!(code(&o), 0, "{}", stderr(&o));
+    let o = trainer(&[
+        "fork",
+        src.to_str().unwrap(),
+        "--run-dir",
+        forked.to_str().unwrap(),
+        "--set",
+        "learner.pi_lr=0",
+        "--set",
+        "max_env_steps=300",
+    ]);
+    let err = stderr(&o);
+    assert_eq!(code(&o), 0, "{err}");
+    assert!(
+        err.contains("forked") && err.contains("at env step 200") && err.contains("learner.pi_lr"),
+        "{err}"
+    );
+    let text = |d: &Path| std::fs::read_to_string(d.join("metrics.csv")).unwrap();
+    let (a, b) = (text(&src), text(&forked));
+    assert!(b.starts_with(&a), "the fork's rows begin with the source's");
+    assert_eq!(
+        b.lines().count(),
+        a.lines().count() + 1,
+        "one more row, at 300"
+    );
+    let cfg = trainer::Config::load(&forked.join("config.yaml")).unwrap();
+    assert_eq!((cfg.learner.pi_lr, cfg.max_env_steps), (0.0, 300));
+    let actor = |d: &Path| {
+        trainer::PolicyFile::load(&d.join("policy.json"))
+            .unwrap()
+            .actor
+    };
+    assert_eq!(actor(&forked), actor(&src), "pi_lr 0 kept the actor");
+    let bad = dir.join("bad");
+    let o = trainer(&[
+        "fork",
+        src.to_str().unwrap(),
+        "--run-dir",
+        bad.to_str().unwrap(),
+        "--set",
+        "learner.hidden=8",
+    ]);
+    let err = stderr(&o);
+    assert_ne!(code(&o), 0);
+    assert!(err.contains("`learner.hidden`"), "{err}");
 }
