@@ -762,8 +762,9 @@ fn raw_actor_snapshots_beside_the_averaged_ones() {
 
 /// `fork`: from a checkpoint kept mid-run, a fork that changes nothing is the run it leaves,
 /// bit for bit; one with the actor's rate at 0 shares the rows up to the fork and keeps the
-/// checkpoint's actor to the end while the critics go on; running it again resumes it; any
-/// other change, a used directory and a budget before the checkpoint are refused.
+/// checkpoint's actor to the end while the critics go on; running it again resumes it (or
+/// redoes it, cut off before its checkpoint); any other change, a used directory, another
+/// run's checkpoint and a budget before the checkpoint are refused.
 #[test]
 fn a_fork_goes_on_from_a_checkpoint_with_other_rates() {
     use trainer::fork::fork;
@@ -857,6 +858,33 @@ fn a_fork_goes_on_from_a_checkpoint_with_other_rates() {
     );
     let e = fork(&src, &mid, &same, &slow).unwrap_err().to_string();
     assert!(e.contains("not a fork of"), "{e}");
+    // Another run's checkpoint with this run's rows: refused.
+    let mut noisy = cfg.clone();
+    noisy.action_noise = 0.2;
+    let other = dir.join("other");
+    let stop = TrainOptions {
+        stop_after_env_steps: Some(120),
+        ..opts(&other)
+    };
+    train(&noisy, &stop, &reg).unwrap();
+    let e = fork(
+        &src,
+        &other.join("checkpoint.bin"),
+        &dir.join("mixed"),
+        &noisy,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("not a checkpoint of the run") && e.contains("action_noise"),
+        "{e}"
+    );
+    // A fork cut off before its checkpoint is done again by the same call.
+    let cut = dir.join("cut");
+    fork(&src, &mid, &cut, &slow).unwrap();
+    std::fs::remove_file(cut.join("checkpoint.bin")).unwrap();
+    let f = fork(&src, &mid, &cut, &slow).unwrap();
+    assert!(!f.existing && cut.join("checkpoint.bin").is_file());
     let short = Config {
         max_env_steps: 100,
         ..cfg.clone()

@@ -78,25 +78,54 @@ pub fn fork(source: &Path, checkpoint: &Path, target: &Path, cfg: &Config) -> Re
             .map_err(|e| TrainError::io(target, e))?
             .next()
             .is_none();
-        if !empty {
-            if let Some(f) = existing_fork(target, source, &changed)? {
-                return Ok(f);
+        match (empty, same_fork(target, source, &changed)?) {
+            (true, _) | (false, Some(false)) => {} // new, or this fork cut off before its checkpoint
+            (false, Some(true)) => {
+                return Ok(Forked {
+                    env_step: ck.state.env_step,
+                    changed,
+                    existing: true,
+                });
             }
-            return Err(taken(format!(
-                "already exists and is not a fork of {} with these changes: a fork starts \
-                 a new run directory",
-                source.display()
-            )));
+            (false, None) => {
+                return Err(taken(format!(
+                    "already exists and is not a fork of {} with these changes: a fork starts \
+                     a new run directory",
+                    source.display()
+                )));
+            }
         }
     }
-    let metrics = prefix(&src.metrics(), ck.metrics_len)?;
-    let losses = prefix(&src.file("losses.csv"), ck.losses_len)?;
     let meta = src
         .read_json("meta.json")?
         .ok_or_else(|| TrainError::RunDir {
             path: source.to_path_buf(),
             message: "has no meta.json: is it a run directory?".into(),
         })?;
+    // The checkpoint must be this run's: same demonstrations, same config but the budget.
+    if meta["demos_sha256"] != json!(ck.demos_sha256) {
+        return Err(TrainError::Checkpoint {
+            path: checkpoint.to_path_buf(),
+            message: format!(
+                "was trained on demos with sha256 {}, the run in {} on {}: is it this run's?",
+                ck.demos_sha256,
+                source.display(),
+                meta["demos_sha256"]
+            ),
+        });
+    }
+    let source_cfg = Config::load(&src.file("config.yaml"))?;
+    if let Some(diff) = rundir::config_difference(&ck.config_yaml, &source_cfg)? {
+        return Err(TrainError::Checkpoint {
+            path: checkpoint.to_path_buf(),
+            message: format!(
+                "is not a checkpoint of the run in {} ({diff})",
+                source.display()
+            ),
+        });
+    }
+    let metrics = prefix(&src.metrics(), ck.metrics_len)?;
+    let losses = prefix(&src.file("losses.csv"), ck.losses_len)?;
     ck.learner
         .retune(&cfg.learner)
         .map_err(|e| TrainError::Config {
@@ -106,6 +135,26 @@ pub fn fork(source: &Path, checkpoint: &Path, target: &Path, cfg: &Config) -> Re
     ck.config_yaml = cfg.to_yaml()?;
     let dir = RunDir::create(target)?;
     let _lock = RunLock::acquire(target)?;
+    // meta.json first: a fork cut off before its checkpoint is recognized and redone.
+    let mut meta = meta;
+    if let Some(m) = meta.as_object_mut() {
+        // A fork of a fork keeps the whole line, oldest first.
+        let mut forks = match m.remove("forks") {
+            Some(Value::Array(v)) => v,
+            _ => Vec::new(),
+        };
+        forks.push(json!({
+                "run_dir": source.display().to_string(),
+                "checkpoint": checkpoint.display().to_string(),
+                "env_step": ck.state.env_step,
+                "update": ck.learner.updates(),
+                "changed": changed,
+                "git_revision": rundir::GIT_REVISION,
+                "forked_unix": rundir::unix_time(),
+        }));
+        m.insert("forks".into(), Value::Array(forks));
+    }
+    dir.write_json("meta.json", &meta)?;
     // The best evaluation and its policy file carry over only where the source's file is the
     // one the checkpoint counted; otherwise the fork's best starts again.
     let best = src.file("policy_best.json");
@@ -126,25 +175,6 @@ pub fn fork(source: &Path, checkpoint: &Path, target: &Path, cfg: &Config) -> Re
     crate::atomic::write(&dir.metrics(), &metrics)?;
     crate::atomic::write(&dir.file("losses.csv"), &losses)?;
     crate::atomic::write(&dir.file("config.yaml"), ck.config_yaml.as_bytes())?;
-    let mut meta = meta;
-    if let Some(m) = meta.as_object_mut() {
-        // A fork of a fork keeps the whole line, oldest first.
-        let mut forks = match m.remove("forks") {
-            Some(Value::Array(v)) => v,
-            _ => Vec::new(),
-        };
-        forks.push(json!({
-                "run_dir": source.display().to_string(),
-                "checkpoint": checkpoint.display().to_string(),
-                "env_step": ck.state.env_step,
-                "update": ck.learner.updates(),
-                "changed": changed,
-                "git_revision": rundir::GIT_REVISION,
-                "forked_unix": rundir::unix_time(),
-        }));
-        m.insert("forks".into(), Value::Array(forks));
-    }
-    dir.write_json("meta.json", &meta)?;
     // Last: a directory with a checkpoint is a run that `train` resumes.
     ck.save(&dir.checkpoint())?;
     Ok(Forked {
@@ -154,9 +184,9 @@ pub fn fork(source: &Path, checkpoint: &Path, target: &Path, cfg: &Config) -> Re
     })
 }
 
-/// `target`'s own fork record when it is a fork of `source` with these `changed` keys and
-/// holds a checkpoint (the same fork command run again).
-fn existing_fork(target: &Path, source: &Path, changed: &[String]) -> Result<Option<Forked>> {
+/// Whether `target` was made by this fork (of `source`, with these `changed` keys): `None`
+/// if not, else whether it got as far as its checkpoint (written last).
+fn same_fork(target: &Path, source: &Path, changed: &[String]) -> Result<Option<bool>> {
     let dir = RunDir::at(target);
     let Some(meta) = dir.read_json("meta.json")? else {
         return Ok(None);
@@ -164,14 +194,9 @@ fn existing_fork(target: &Path, source: &Path, changed: &[String]) -> Result<Opt
     let Some(last) = meta["forks"].as_array().and_then(|f| f.last()) else {
         return Ok(None);
     };
-    let same = last["run_dir"] == json!(source.display().to_string())
-        && last["changed"] == json!(changed)
-        && dir.checkpoint().is_file();
-    Ok(same.then(|| Forked {
-        env_step: last["env_step"].as_u64().unwrap_or(0),
-        changed: changed.to_vec(),
-        existing: true,
-    }))
+    let same =
+        last["run_dir"] == json!(source.display().to_string()) && last["changed"] == json!(changed);
+    Ok(same.then(|| dir.checkpoint().is_file()))
 }
 
 /// `key: old -> new` for each key `cfg` changes, or the first key a fork may not change.
