@@ -897,3 +897,47 @@ fn a_fork_goes_on_from_a_checkpoint_with_other_rates() {
         "{e}"
     );
 }
+
+/// `checkpoint_keep_interval`: every checkpoint at a multiple is kept under `checkpoints/`,
+/// unchanged by the later ones, and is a starting point for `fork`; a value that is not a
+/// multiple of `checkpoint_interval` is refused.
+#[test]
+fn checkpoints_kept_every_checkpoint_keep_interval() {
+    let dir = scratch("kept-checkpoints");
+    let reg = registry_with_point();
+    let mut cfg = point_config(&dir, "sparsedice");
+    cfg.checkpoint_keep_interval = 200;
+    let run = dir.join("run");
+    let stop = TrainOptions {
+        stop_after_env_steps: Some(100),
+        ..opts(&run)
+    };
+    train(&cfg, &stop, &reg).unwrap();
+    cfg.checkpoint_keep_interval = 100;
+    train(&cfg, &opts(&run), &reg).unwrap();
+    let mut names: Vec<String> = std::fs::read_dir(run.join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        ["checkpoint-00000200.bin", "checkpoint-00000300.bin"],
+        "kept at 200 and 300 (100 was a stop, not a multiple of the first session's 200)"
+    );
+    let kept = |s: u64| run.join(format!("checkpoints/checkpoint-{s:08}.bin"));
+    assert_eq!(Checkpoint::load(&kept(200)).unwrap().state.env_step, 200);
+    assert_eq!(
+        std::fs::read(kept(300)).unwrap(),
+        std::fs::read(run.join("checkpoint.bin")).unwrap()
+    );
+    let f = trainer::fork::fork(&run, &kept(200), &dir.join("fork"), &cfg).unwrap();
+    assert_eq!(f.env_step, 200);
+    let mut bad = cfg.clone();
+    bad.checkpoint_keep_interval = 150;
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("checkpoint_keep_interval") && e.contains("multiple"),
+        "{e}"
+    );
+}

@@ -109,6 +109,11 @@ pub struct Config {
     /// Write a checkpoint every this many env steps (0 = only at the end and on a signal).
     #[serde(deserialize_with = "count::u64")]
     pub checkpoint_interval: u64,
+    /// Also keep every checkpoint whose env step is a multiple of this, as
+    /// `checkpoints/checkpoint-<env step>.bin` (0 = off; a multiple of `checkpoint_interval`):
+    /// the starting points of `trainer fork`.
+    #[serde(deserialize_with = "count::u64")]
+    pub checkpoint_keep_interval: u64,
     /// Also keep the policy of every evaluation whose env step is a multiple of this, as
     /// `policies/policy-<env step>.json` (0 = off; a multiple of `eval_interval`); with
     /// `learner.actor_avg_rate`, the actor itself too, as `policy-raw-<env step>.json`.
@@ -149,6 +154,7 @@ impl Default for Config {
             eval_interval: 1000,
             eval_episodes: 10,
             checkpoint_interval: 10_000,
+            checkpoint_keep_interval: 0,
             policy_interval: 0,
             run_dir: None,
             out_dir: PathBuf::from("runs"),
@@ -272,6 +278,18 @@ impl Config {
             return bad(
                 "normalize_std_floor",
                 format!("must be finite and ≥ 0, got {}", self.normalize_std_floor),
+            );
+        }
+        let keep = self.checkpoint_keep_interval;
+        if keep != 0
+            && (self.checkpoint_interval == 0 || !keep.is_multiple_of(self.checkpoint_interval))
+        {
+            return bad(
+                "checkpoint_keep_interval",
+                format!(
+                    "must be 0 or a multiple of checkpoint_interval ({}), got {keep}",
+                    self.checkpoint_interval
+                ),
             );
         }
         if !self.policy_interval.is_multiple_of(self.eval_interval) {

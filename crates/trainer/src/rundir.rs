@@ -5,6 +5,7 @@
 //!           meta.json        versions, git revision, seed, demo file + sha256, dims, sessions
 //!           metrics.csv      one row per evaluation (see metrics::COLUMNS)
 //!           checkpoint.bin   latest checkpoint (atomic replace)
+//!           checkpoints/     checkpoint-<env step, 8 digits>.bin every `checkpoint_keep_interval`
 //!           policy.json      exported policy (actor + normalizer + env), latest
 //!           policy_best.json policy with the best evaluation return so far
 //!           policies/        policy-<env step, 8 digits>.json every `policy_interval` steps
@@ -21,13 +22,14 @@ use std::path::{Path, PathBuf};
 /// Keys that may differ when resuming (they do not change what the run computes up to the
 /// checkpoint). `max_env_steps` may be raised to train a run longer; `train` refuses a value
 /// below the checkpoint's env step.
-pub const RESUME_FREE_KEYS: [&str; 7] = [
+pub const RESUME_FREE_KEYS: [&str; 8] = [
     "max_env_steps",
     "run_dir",
     "out_dir",
     "demos",
     "demos_dir",
     "checkpoint_interval",
+    "checkpoint_keep_interval",
     "policy_interval",
 ];
 
@@ -59,6 +61,13 @@ impl RunDir {
 
     pub fn file(&self, name: &str) -> PathBuf {
         self.path.join(name)
+    }
+
+    /// Where the checkpoint at `env_step` is kept (`checkpoint_keep_interval`).
+    pub fn kept_checkpoint(&self, env_step: u64) -> PathBuf {
+        self.path
+            .join("checkpoints")
+            .join(format!("checkpoint-{env_step:08}.bin"))
     }
 
     pub fn checkpoint(&self) -> PathBuf {

@@ -6,7 +6,7 @@ use trainer::Config;
 
 /// Keys added after some of the committed runs: their files lack these lines, and the default
 /// printed here is what those runs used.
-const ADDED_LATER: [&str; 11] = [
+const ADDED_LATER: [&str; 12] = [
     "  state_slope_weight: 0.0",
     "    bc_weight: 0.0",
     "    sac_expert_fraction: null",
@@ -18,6 +18,7 @@ const ADDED_LATER: [&str; 11] = [
     "normalize_std_floor: 0.0",
     "normalize_drop_constant: false",
     "  actor_avg_rate: 0.0",
+    "checkpoint_keep_interval: 0",
 ];
 
 fn config_files(dir: &Path, out: &mut Vec<PathBuf>) {
@@ -62,14 +63,19 @@ fn committed_results_configs_print_back_unchanged() {
         let cfg =
             Config::from_yaml(&text, &p.display().to_string()).unwrap_or_else(|e| panic!("{e}"));
         let printed = cfg.to_yaml().unwrap();
-        if printed == text {
+        // Exact, or exact but for the newest key (no stored run has it yet when it is added).
+        let newest = format!("{}\n", ADDED_LATER[ADDED_LATER.len() - 1]);
+        if printed == text || printed.replacen(&newest, "", 1) == text {
             exact += 1;
         } else if let Some(d) = difference(&text, &printed) {
             bad.push(format!("{}: {d}", p.display()));
         }
     }
     assert!(bad.is_empty(), "{}", bad.join("\n"));
-    assert!(exact > 0, "no committed config printed back byte for byte");
+    assert!(
+        exact > 0,
+        "no committed config printed back byte for byte (but for the newest key)"
+    );
 }
 
 #[test]

@@ -128,6 +128,29 @@ impl Run {
         ck.save(&self.dir.checkpoint())?;
         self.last_checkpoint =
             format!("{} at env step {env_step}", self.dir.checkpoint().display());
+        let keep = self.cfg.checkpoint_keep_interval;
+        if keep > 0 && env_step > 0 && env_step.is_multiple_of(keep) {
+            self.keep_checkpoint(env_step)?;
+        }
+        Ok(())
+    }
+
+    /// A second name for the checkpoint just written: a hard link (checkpoint.bin is replaced
+    /// by rename, so the kept file never changes), or a copy where links are not supported.
+    fn keep_checkpoint(&self, env_step: u64) -> Result<()> {
+        let (from, to) = (self.dir.checkpoint(), self.dir.kept_checkpoint(env_step));
+        let parent = self.dir.path.join("checkpoints");
+        std::fs::create_dir_all(&parent).map_err(|e| TrainError::io(&parent, e))?;
+        // A resumed run reaching the step again keeps its own (equal but for wall time).
+        match std::fs::remove_file(&to) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(TrainError::io(&to, e));
+            }
+            _ => {}
+        }
+        if std::fs::hard_link(&from, &to).is_err() {
+            std::fs::copy(&from, &to).map_err(|e| TrainError::io(&to, e))?;
+        }
         Ok(())
     }
 
