@@ -812,7 +812,8 @@ fn a_fork_goes_on_from_a_checkpoint_with_other_rates() {
         ..opts(&frozen)
     };
     train(&slow, &stop, &reg).unwrap();
-    assert!(fork(&src, &mid, &frozen, &slow).unwrap().existing);
+    let again = fork(&src, &mid, &frozen, &slow).unwrap();
+    assert_eq!((again.existing, again.env_step), (true, 150));
     let out = train(&slow, &opts(&frozen), &reg).unwrap();
     assert!(matches!(out, Outcome::Completed { .. }), "{out:?}");
     let at_fork = Checkpoint::load(&mid).unwrap();

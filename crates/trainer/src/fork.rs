@@ -78,20 +78,22 @@ pub fn fork(source: &Path, checkpoint: &Path, target: &Path, cfg: &Config) -> Re
             .map_err(|e| TrainError::io(target, e))?
             .next()
             .is_none();
-        match (empty, same_fork(target, source, &changed)?) {
-            (true, _) | (false, Some(false)) => {} // new, or this fork cut off before its checkpoint
-            (false, Some(true)) => {
+        match (empty, same_fork(target, source, checkpoint, &changed)?) {
+            // New, or this fork cut off before its checkpoint.
+            (true, _) | (false, Some((false, _))) => {}
+            (false, Some((true, env_step))) => {
                 return Ok(Forked {
-                    env_step: ck.state.env_step,
+                    env_step,
                     changed,
                     existing: true,
                 });
             }
             (false, None) => {
                 return Err(taken(format!(
-                    "already exists and is not a fork of {} with these changes: a fork starts \
-                     a new run directory",
-                    source.display()
+                    "already exists and is not a fork of {} from {} with these changes: a \
+                     fork starts a new run directory",
+                    source.display(),
+                    checkpoint.display()
                 )));
             }
         }
@@ -184,9 +186,15 @@ pub fn fork(source: &Path, checkpoint: &Path, target: &Path, cfg: &Config) -> Re
     })
 }
 
-/// Whether `target` was made by this fork (of `source`, with these `changed` keys): `None`
-/// if not, else whether it got as far as its checkpoint (written last).
-fn same_fork(target: &Path, source: &Path, changed: &[String]) -> Result<Option<bool>> {
+/// Whether `target` was made by this fork (of `source` from `checkpoint`, with these `changed`
+/// keys): `None` if not, else whether it got as far as its checkpoint (written last), and the
+/// env step it forked at.
+fn same_fork(
+    target: &Path,
+    source: &Path,
+    checkpoint: &Path,
+    changed: &[String],
+) -> Result<Option<(bool, u64)>> {
     let dir = RunDir::at(target);
     let Some(meta) = dir.read_json("meta.json")? else {
         return Ok(None);
@@ -194,9 +202,11 @@ fn same_fork(target: &Path, source: &Path, changed: &[String]) -> Result<Option<
     let Some(last) = meta["forks"].as_array().and_then(|f| f.last()) else {
         return Ok(None);
     };
-    let same =
-        last["run_dir"] == json!(source.display().to_string()) && last["changed"] == json!(changed);
-    Ok(same.then(|| dir.checkpoint().is_file()))
+    let same = last["run_dir"] == json!(source.display().to_string())
+        && last["checkpoint"] == json!(checkpoint.display().to_string())
+        && last["changed"] == json!(changed);
+    let at = last["env_step"].as_u64().unwrap_or(0);
+    Ok(same.then(|| (dir.checkpoint().is_file(), at)))
 }
 
 /// `key: old -> new` for each key `cfg` changes, or the first key a fork may not change.
