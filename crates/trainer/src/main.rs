@@ -244,14 +244,14 @@ struct ForkArgs {
     /// The fork's run directory (new or empty; the same fork again resumes it).
     #[arg(long, value_name = "DIR")]
     run_dir: PathBuf,
-    /// A checkpoint of the source run to start from, e.g. a copy kept at an earlier env step
-    /// (default: SOURCE/checkpoint.bin).
+    /// A checkpoint of the source run to start from, e.g. one kept at an earlier env step
+    /// (`SOURCE/checkpoints/`, see `checkpoint_keep_interval`; default: SOURCE/checkpoint.bin).
     #[arg(long, value_name = "FILE")]
     checkpoint: Option<PathBuf>,
     /// Changes to the source's config (YAML values): the rates `learner.pi_lr`,
     /// `learner.nu_lr`, `learner.actor_avg_rate`, `learner.dac.{critic,disc,alpha}_lr`,
     /// `learner.disc_ratio.disc_lr`, and `max_env_steps`, `checkpoint_interval`,
-    /// `policy_interval`, `demos_dir`.
+    /// `checkpoint_keep_interval`, `policy_interval`, `demos_dir`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
     /// Override `demos_dir` (a directory with <Env>-v2.npz).
