@@ -43,18 +43,30 @@ pub fn default_checkpoint(source: &Path) -> PathBuf {
     RunDir::at(source).checkpoint()
 }
 
-/// The source run's config as saved in `checkpoint` (the base a fork's overrides apply to).
-pub fn source_config_yaml(checkpoint: &Path) -> Result<String> {
-    Ok(Checkpoint::load(checkpoint)?.config_yaml)
-}
-
 /// Write `target`, a fork of the run in `source` from `checkpoint` (any checkpoint file of
 /// that run, e.g. a copy kept at an earlier step), that trains on with `cfg`. `cfg` may differ
 /// from the source's config only in [`FORK_FREE_KEYS`] and [`RESUME_FREE_KEYS`]; `target` must
 /// not exist or be empty. Train it with [`crate::train()`] and `run_dir: target`.
 pub fn fork(source: &Path, checkpoint: &Path, target: &Path, cfg: &Config) -> Result<Forked> {
+    fork_loaded(
+        source,
+        checkpoint,
+        Checkpoint::load(checkpoint)?,
+        target,
+        cfg,
+    )
+}
+
+/// [`fork`] from `ck`, the checkpoint already loaded from the file `checkpoint` (a caller that
+/// read its `config_yaml` to build `cfg` need not load tens of MB twice).
+pub fn fork_loaded(
+    source: &Path,
+    checkpoint: &Path,
+    mut ck: Checkpoint,
+    target: &Path,
+    cfg: &Config,
+) -> Result<Forked> {
     let src = RunDir::at(source);
-    let mut ck = Checkpoint::load(checkpoint)?;
     let saved = Config::from_yaml(
         &ck.config_yaml,
         &format!("{} (config)", checkpoint.display()),
@@ -211,16 +223,13 @@ fn same_fork(
 
 /// `key: old -> new` for each key `cfg` changes, or the first key a fork may not change.
 fn fork_changes(saved: &Config, cfg: &Config) -> Result<Vec<String>> {
-    let to_value = |c: &Config| -> Result<Value> {
+    let to_value = |c: &Config| {
         let mut c = c.clone();
         // DAC's options unset are their defaults: the same learner either way.
         if c.algo == Algo::Dac {
             c.learner.dac = Some(c.learner.dac_params());
         }
-        serde_json::to_value(&c).map_err(|e| TrainError::Config {
-            path: "<resolved>".into(),
-            message: e.to_string(),
-        })
+        rundir::config_value(&c)
     };
     let (a, b) = (to_value(saved)?, to_value(cfg)?);
     let free: Vec<&str> = RESUME_FREE_KEYS

@@ -266,14 +266,14 @@ fn run_fork(a: ForkArgs) -> Result<i32, TrainError> {
     let checkpoint = a
         .checkpoint
         .unwrap_or_else(|| trainer::fork::default_checkpoint(&a.source));
-    let yaml = trainer::fork::source_config_yaml(&checkpoint)?;
+    let ck = trainer::Checkpoint::load(&checkpoint)?;
     let origin = format!("{} (config)", checkpoint.display());
-    let mut cfg = Config::from_yaml_with_overrides(&yaml, &origin, &a.set)?;
+    let mut cfg = Config::from_yaml_with_overrides(&ck.config_yaml, &origin, &a.set)?;
     if let Some(d) = a.demos_dir {
         cfg.demos_dir = d;
     }
     cfg.run_dir = Some(a.run_dir.clone());
-    let f = trainer::fork::fork(&a.source, &checkpoint, &a.run_dir, &cfg)?;
+    let f = trainer::fork::fork_loaded(&a.source, &checkpoint, ck, &a.run_dir, &cfg)?;
     eprintln!(
         "{} {} from {} at env step {}{}{}",
         if f.existing {

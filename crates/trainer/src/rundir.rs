@@ -149,15 +149,17 @@ pub fn name_for(config: &Path, cfg: &Config, sets: &[String]) -> PathBuf {
 /// current one, ignoring `RESUME_FREE_KEYS`.
 pub fn config_difference(saved_yaml: &str, current: &Config) -> Result<Option<String>> {
     let saved: Config = Config::from_yaml(saved_yaml, "<checkpoint config>")?;
-    let to_value = |c: &Config| {
-        serde_json::to_value(c).map_err(|e| TrainError::Config {
-            path: "<resolved>".into(),
-            message: e.to_string(),
-        })
-    };
-    let (a, b) = (to_value(&saved)?, to_value(current)?);
+    let (a, b) = (config_value(&saved)?, config_value(current)?);
     Ok(first_difference(&a, &b, "", &RESUME_FREE_KEYS)
         .map(|(k, va, vb)| format!("`{k}`: run has {va}, config has {vb}")))
+}
+
+/// A resolved config as a JSON tree (for [`first_difference`]).
+pub fn config_value(c: &Config) -> Result<Value> {
+    serde_json::to_value(c).map_err(|e| TrainError::Config {
+        path: "<resolved>".into(),
+        message: e.to_string(),
+    })
 }
 
 /// The first key (dotted, in sorted order) at which two JSON values differ, skipping the keys

@@ -139,8 +139,9 @@ impl Run {
     /// by rename, so the kept file never changes), or a copy where links are not supported.
     fn keep_checkpoint(&self, env_step: u64) -> Result<()> {
         let (from, to) = (self.dir.checkpoint(), self.dir.kept_checkpoint(env_step));
-        let parent = self.dir.path.join("checkpoints");
-        std::fs::create_dir_all(&parent).map_err(|e| TrainError::io(&parent, e))?;
+        if let Some(parent) = to.parent() {
+            std::fs::create_dir_all(parent).map_err(|e| TrainError::io(parent, e))?;
+        }
         // A resumed run reaching the step again keeps its own (equal but for wall time).
         match std::fs::remove_file(&to) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
