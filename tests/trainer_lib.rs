@@ -199,6 +199,66 @@ fn resume_is_bit_exact_dac_with_the_averaged_actor() {
     resume_matches_with("dac", "actor_avg_rate: 0.05");
 }
 
+#[test]
+fn resume_is_bit_exact_dac_with_the_window_average() {
+    resume_matches_with("dac", "actor_avg_window: 2");
+}
+
+/// `actor_avg_window`: each evaluation is of the uniform average of the actor at the last K
+/// evaluations, so `trainer average` of the run's `policy-raw-*` snapshots, rolled out on the
+/// evaluation's episodes, gives every logged return; `eval_raw_return_mean` is what the same
+/// run without the window evaluates (training is unchanged).
+#[test]
+fn the_window_average_is_the_average_of_the_saved_snapshots() {
+    let dir = scratch("actor-window");
+    let reg = registry_with_point();
+    let every = |mut c: Config| {
+        c.eval_interval = 50;
+        c.policy_interval = 50;
+        c
+    };
+    let (plain, run) = (dir.join("plain"), dir.join("window"));
+    train(&every(point_config(&dir, "dac")), &opts(&plain), &reg).unwrap();
+    let cfg = every(point_config_with(&dir, "dac", "actor_avg_window: 3"));
+    train(&cfg, &opts(&run), &reg).unwrap();
+    let col = |h: &[String], name: &str| h.iter().position(|c| c == name).unwrap();
+    let (h, rows) = trainer::metrics::read(&run.join("metrics.csv")).unwrap();
+    let (_, rows_plain) = trainer::metrics::read(&plain.join("metrics.csv")).unwrap();
+    let (ev, raw) = (col(&h, "eval_return_mean"), col(&h, "eval_raw_return_mean"));
+    assert_eq!(rows.len(), 7, "evaluations at 0, 50, ..., 300");
+    let snap = |s: u64| run.join(format!("policies/policy-raw-{s:08}.json"));
+    let avg_path = dir.join("average.json");
+    let mut distinct = 0;
+    for (r, p) in rows.iter().zip(&rows_plain) {
+        assert_eq!(r[raw], p[ev], "step {}: the actor's own return", r[0]);
+        let step: u64 = r[0].parse().unwrap();
+        let paths: Vec<PathBuf> = ((step / 50).saturating_sub(2)..=step / 50)
+            .map(|i| snap(50 * i))
+            .collect();
+        let files: Vec<(&Path, trainer::PolicyFile)> = paths
+            .iter()
+            .map(|p| (p.as_path(), trainer::PolicyFile::load(p).unwrap()))
+            .collect();
+        trainer::policy::average(&files)
+            .unwrap()
+            .save(&avg_path)
+            .unwrap();
+        let got = trainer::eval_policy(&avg_path, None, 3, 4, &Default::default(), &reg).unwrap();
+        assert_eq!(
+            got.summary().return_mean.to_string(),
+            r[ev],
+            "step {step}: the mean of {} snapshots",
+            paths.len()
+        );
+        distinct += usize::from(r[ev] != r[raw]);
+    }
+    assert!(distinct >= 3, "the window is another policy than the actor");
+    let ck = Checkpoint::load(&run.join("checkpoint.bin")).unwrap();
+    assert_eq!(ck.learner.window().len(), 3);
+    let policy = trainer::PolicyFile::load(&run.join("policy.json")).unwrap();
+    assert_eq!(&policy.actor, ck.learner.eval_actor());
+}
+
 /// `actor_avg_rate`: the evaluation and the policy files are the averaged actor's, and the
 /// actor's own return (`eval_raw_return_mean`) is what the same run without averaging
 /// evaluates, row by row: averaging changes nothing of training.

@@ -9,8 +9,45 @@ use std::cell::RefCell;
 
 use serde::{Deserialize, Serialize};
 
+use crate::error::CoreError;
 use crate::nn::{Mlp, mlp_backward};
 use crate::real::Real;
+
+/// The weighted mean of weight vectors of one length, summed in f64 in the order given and
+/// rounded once to f32. `trainer average` and `actor_avg_window` share it, so an average built
+/// from a run's saved snapshots is the one the run evaluates, bit for bit.
+pub fn weighted_mean(vectors: &[&[f32]], weights: &[f64]) -> Result<Vec<f32>, CoreError> {
+    let bad = |why: String| CoreError::Shape {
+        what: "weighted mean".into(),
+        why,
+    };
+    let Some(first) = vectors.first() else {
+        return Err(bad("no vectors".into()));
+    };
+    if weights.len() != vectors.len() {
+        return Err(bad(format!(
+            "{} weights for {} vectors",
+            weights.len(),
+            vectors.len()
+        )));
+    }
+    if let Some(v) = vectors.iter().find(|v| v.len() != first.len()) {
+        return Err(bad(format!("lengths {} and {}", first.len(), v.len())));
+    }
+    let total: f64 = weights.iter().sum();
+    if weights.iter().any(|w| !w.is_finite() || *w < 0.0) || total <= 0.0 {
+        return Err(bad(format!(
+            "weights {weights:?}: finite, non-negative, not all 0"
+        )));
+    }
+    let mut sum = vec![0.0f64; first.len()];
+    for (v, &w) in vectors.iter().zip(weights) {
+        for (s, &x) in sum.iter_mut().zip(v.iter()) {
+            *s += w * f64::from(x);
+        }
+    }
+    Ok(sum.into_iter().map(|s| (s / total) as f32).collect())
+}
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Actor<T = f32> {

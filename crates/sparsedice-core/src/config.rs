@@ -175,6 +175,8 @@ impl DacReward {
 /// 64 MiB, and a learner holds about ten of them (networks, targets, Adam moments,
 /// gradients). The bound keeps a typo (or a corrupt checkpoint) from asking for terabytes.
 pub const MAX_HIDDEN: usize = 4096;
+/// Most snapshots `actor_avg_window` keeps (each is one copy of the actor in the checkpoint).
+pub const MAX_AVG_WINDOW: usize = 1000;
 
 /// DAC's own hyper-parameters (`learner.dac`; only valid with `algo: dac`). The actor uses
 /// `pi_lr`, the critics `hidden`, and both `gamma`, `tau`, `orth_weight` and Adam's betas.
@@ -410,6 +412,11 @@ pub struct HyperParams {
     /// The average over the last ~1/rate updates smooths the snapshot noise that makes single
     /// deterministic evaluations fall while training goes on unharmed.
     pub actor_avg_rate: f64,
+    /// Evaluate the uniform average of the actor's weights at the last this many evaluations
+    /// (the current one included; the trainer calls [`crate::Learner::push_window`] at each);
+    /// 0 = off. An alternative to `actor_avg_rate` (set one): a window forgets a bad stretch
+    /// completely after K evaluations, a Polyak average never does.
+    pub actor_avg_window: usize,
 }
 
 impl Default for HyperParams {
@@ -441,11 +448,17 @@ impl Default for HyperParams {
             dac: None,
             disc_ratio: None,
             actor_avg_rate: 0.0,
+            actor_avg_window: 0,
         }
     }
 }
 
 impl HyperParams {
+    /// Whether the learner keeps an averaged actor (`actor_avg_rate` or `actor_avg_window`).
+    pub fn averages_actor(&self) -> bool {
+        self.actor_avg_rate > 0.0 || self.actor_avg_window > 0
+    }
+
     /// The sigmoid setting this algorithm runs with.
     pub fn sigmoid(&self, algo: Algo) -> bool {
         self.nu_sigmoid.unwrap_or(algo == Algo::SparseDice)
@@ -553,6 +566,22 @@ impl HyperParams {
             return bad(
                 "actor_avg_rate",
                 format!("must be in [0, 1] (0 = off), got {}", self.actor_avg_rate),
+            );
+        }
+        if self.actor_avg_window == 1 || self.actor_avg_window > MAX_AVG_WINDOW {
+            return bad(
+                "actor_avg_window",
+                format!(
+                    "must be 0 (off) or 2..={MAX_AVG_WINDOW} evaluations, got {} (1 is the actor itself)",
+                    self.actor_avg_window
+                ),
+            );
+        }
+        if self.actor_avg_window > 0 && self.actor_avg_rate > 0.0 {
+            return bad(
+                "actor_avg_window",
+                "is another way to average the actor than actor_avg_rate: set one of them, the other 0"
+                    .into(),
             );
         }
         if self.hidden == 0 || self.hidden > MAX_HIDDEN {

@@ -2,6 +2,8 @@
 //! networks, the noise RNG, the update counter) in one serialisable value, so a checkpoint is
 //! one `bincode`/`serde` value and resuming is bit-exact.
 
+use std::collections::VecDeque;
+
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
@@ -253,8 +255,11 @@ pub struct Learner {
     dac: Option<DacState>,
     /// The density-ratio discriminator of `disc_ratio` (`None` when off).
     ratio: Option<RatioDisc>,
-    /// The Polyak-averaged actor of `actor_avg_rate` (`None` when off).
+    /// The averaged actor: the Polyak average of `actor_avg_rate`, or the mean of `window`
+    /// under `actor_avg_window` (`None` when both are off).
     avg_pi: Option<Actor<f32>>,
+    /// `actor_avg_window`'s snapshots of the actor's weights, oldest first (empty when off).
+    window: VecDeque<Vec<f32>>,
     #[serde(skip)]
     work: Option<Box<Work>>,
     #[serde(skip)]
@@ -322,7 +327,8 @@ impl Learner {
             pi_opt: adam(pi.net.data.len(), hp.pi_lr),
             tgt_nu: nu.clone(),
             tgt_pi: pi.clone(),
-            avg_pi: (hp.actor_avg_rate > 0.0).then(|| pi.clone()),
+            avg_pi: hp.averages_actor().then(|| pi.clone()),
+            window: VecDeque::new(),
             nu,
             pi,
             rng,
@@ -363,13 +369,27 @@ impl Learner {
         self.pi_opt
             .check_len("actor optimizer", self.pi.net.data.len())?;
         present_iff_on(
-            "actor_avg_rate",
-            self.hp.actor_avg_rate > 0.0,
+            "actor_avg_rate or actor_avg_window",
+            self.hp.averages_actor(),
             "the averaged actor",
             self.avg_pi.is_some(),
         )?;
         if let Some(p) = &self.avg_pi {
             p.check_shape("averaged actor", s, a, Some(h))?;
+        }
+        let n_pi = self.pi.net.data.len();
+        if self.window.len() > self.hp.actor_avg_window
+            || self.window.iter().any(|w| w.len() != n_pi)
+        {
+            return Err(CoreError::Shape {
+                what: "actor_avg_window's snapshots".into(),
+                why: format!(
+                    "{} of lengths {:?}, expected at most {} of {n_pi}",
+                    self.window.len(),
+                    self.window.iter().map(Vec::len).collect::<Vec<_>>(),
+                    self.hp.actor_avg_window
+                ),
+            });
         }
         let bn_len = bn::n_layers(self.hp.batch_norm) * 2 * h;
         for (what, v) in [
@@ -429,6 +449,7 @@ impl Learner {
         rest.nu_lr = self.hp.nu_lr;
         rest.pi_lr = self.hp.pi_lr;
         rest.actor_avg_rate = self.hp.actor_avg_rate;
+        rest.actor_avg_window = self.hp.actor_avg_window;
         if self.algo == Algo::Dac {
             let (old, mut new) = (self.hp.dac_params(), hp.dac_params());
             (new.critic_lr, new.disc_lr, new.alpha_lr) = (old.critic_lr, old.disc_lr, old.alpha_lr);
@@ -446,7 +467,9 @@ impl Learner {
         if rest != self.hp {
             return Err(CoreError::Config {
                 field: "hp",
-                why: "a fork may change the learning rates and actor_avg_rate only".into(),
+                why:
+                    "a fork may change the learning rates, actor_avg_rate and actor_avg_window only"
+                        .into(),
             });
         }
         self.nu_opt.lr = hp.nu_lr;
@@ -458,12 +481,54 @@ impl Learner {
         if let (Some(r), Some(p)) = (&mut self.ratio, &hp.disc_ratio) {
             r.set_rate(p.disc_lr);
         }
-        match (hp.actor_avg_rate > 0.0, self.avg_pi.is_some()) {
+        match (hp.averages_actor(), self.avg_pi.is_some()) {
             (true, false) => self.avg_pi = Some(self.pi.clone()),
             (false, true) => self.avg_pi = None,
             _ => {}
         }
+        let k = hp.actor_avg_window;
+        if k == 0 {
+            self.window.clear();
+        } else if self.hp.actor_avg_window == 0 {
+            // A new window starts with the actor's next snapshot; until then the average is
+            // the one kept (the actor, or the Polyak average it replaces).
+            self.window.clear();
+        } else if k != self.hp.actor_avg_window {
+            while self.window.len() > k {
+                self.window.pop_front();
+            }
+            self.set_window_mean()?;
+        }
         self.hp = hp.clone();
+        Ok(())
+    }
+
+    /// `actor_avg_window`: keep the actor's weights as the newest snapshot (dropping the
+    /// oldest past the window) and make the averaged actor their uniform mean. The trainer
+    /// calls it at every evaluation, before it takes [`Learner::eval_actor`]; a no-op when
+    /// the window is off.
+    pub fn push_window(&mut self) -> Result<(), CoreError> {
+        if self.hp.actor_avg_window == 0 {
+            return Ok(());
+        }
+        self.window.push_back(self.pi.net.data.clone());
+        while self.window.len() > self.hp.actor_avg_window {
+            self.window.pop_front();
+        }
+        self.set_window_mean()
+    }
+
+    /// The snapshots `actor_avg_window` averages, oldest first.
+    pub fn window(&self) -> impl ExactSizeIterator<Item = &[f32]> {
+        self.window.iter().map(Vec::as_slice)
+    }
+
+    fn set_window_mean(&mut self) -> Result<(), CoreError> {
+        let (Some(avg), false) = (&mut self.avg_pi, self.window.is_empty()) else {
+            return Ok(());
+        };
+        let vectors: Vec<&[f32]> = self.window.iter().map(Vec::as_slice).collect();
+        avg.net.data = crate::actor::weighted_mean(&vectors, &vec![1.0; vectors.len()])?;
         Ok(())
     }
 
@@ -473,12 +538,12 @@ impl Learner {
     pub fn actor(&self) -> &Actor {
         &self.pi
     }
-    /// The actor to evaluate and save: the Polyak average of `actor_avg_rate` when it is on,
-    /// else the actor itself.
+    /// The actor to evaluate and save: the averaged actor of `actor_avg_rate` or
+    /// `actor_avg_window` when one is on, else the actor itself.
     pub fn eval_actor(&self) -> &Actor {
         self.avg_pi.as_ref().unwrap_or(&self.pi)
     }
-    /// The Polyak-averaged actor (`None` when `actor_avg_rate` is 0).
+    /// The averaged actor (`None` when `actor_avg_rate` and `actor_avg_window` are 0).
     pub fn averaged_actor(&self) -> Option<&Actor> {
         self.avg_pi.as_ref()
     }
@@ -644,7 +709,7 @@ impl Learner {
     /// step, which leaves the stepped state.
     pub fn update(&mut self, batch: &Batch) -> Result<UpdateStats, CoreError> {
         let stats = self.step(batch)?;
-        if let Some(avg) = &mut self.avg_pi {
+        if let (Some(avg), true) = (&mut self.avg_pi, self.hp.actor_avg_rate > 0.0) {
             polyak(&mut avg.net.data, &self.pi.net.data, self.hp.actor_avg_rate);
         }
         Ok(stats)

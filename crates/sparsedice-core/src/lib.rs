@@ -49,7 +49,7 @@ pub mod spec;
 pub use actor::Actor;
 pub use config::{
     Algo, BatchNorm, BcLoss, ContrastActions, DacParams, DacReward, DiscRatioParams, GpOn,
-    HyperParams, MAX_HIDDEN, SparseDiceWeights,
+    HyperParams, MAX_AVG_WINDOW, MAX_HIDDEN, SparseDiceWeights,
 };
 pub use dac::{DacState, DacStats};
 pub use error::CoreError;

@@ -97,3 +97,131 @@ fn the_rate_is_checked_and_the_average_must_match_it() {
     let e = edited.validate().unwrap_err().to_string();
     assert!(e.contains("averaged actor is present"), "{e}");
 }
+
+/// `actor_avg_window: K`: after every `push_window` the averaged actor is the uniform mean of
+/// the actor's weights at the last K pushes (fewer before K of them), computed here in f64
+/// from copies taken at the same moments; training is the same bit for bit as without it.
+#[test]
+fn the_window_average_is_the_mean_of_the_last_k_snapshots() {
+    for algo in [Algo::Bc, Algo::SparseDice, Algo::Dac] {
+        let k = 3;
+        let on_hp = HyperParams {
+            actor_avg_window: k,
+            ..hp()
+        };
+        let mut on = learner(algo, &on_hp, 13);
+        let mut off = learner(algo, &hp(), 13);
+        assert_eq!(on.averaged_actor(), Some(on.actor()), "starts as the actor");
+        let mut kept: Vec<Vec<f32>> = Vec::new();
+        for i in 0..7 {
+            let before = on.averaged_actor().cloned();
+            for u in 0..(1 + i % 2) {
+                let d = Data::new(10 * i + u);
+                assert_eq!(
+                    on.update(&d.batch()).expect("update"),
+                    off.update(&d.batch()).expect("update")
+                );
+            }
+            assert_eq!(
+                on.averaged_actor().cloned(),
+                before,
+                "{algo:?}: updates leave the window's average alone"
+            );
+            on.push_window().expect("push");
+            off.push_window().expect("a no-op when off");
+            assert!(off.averaged_actor().is_none());
+            kept.push(on.actor().net.data.clone());
+            let last = &kept[kept.len().saturating_sub(k)..];
+            assert_eq!(on.window().len(), last.len());
+            for (got, want) in on.window().zip(last) {
+                assert_eq!(got, &want[..]);
+            }
+            let mean: Vec<f32> = (0..last[0].len())
+                .map(|j| {
+                    let s: f64 = last.iter().map(|w| f64::from(w[j])).sum();
+                    (s / last.len() as f64) as f32
+                })
+                .collect();
+            assert_eq!(on.eval_actor().net.data, mean, "{algo:?}: push {i}");
+            let mut on_params = params(&on);
+            on_params.truncate(params(&off).len());
+            assert_eq!(on_params, params(&off), "{algo:?}: training changed");
+            assert!(on.validate().is_ok());
+        }
+        assert_ne!(
+            on.eval_actor(),
+            on.actor(),
+            "{algo:?}: three snapshots, not one"
+        );
+    }
+}
+
+/// Bad windows are refused by name; a checkpoint holding more snapshots than its window, or
+/// snapshots of another size, fails validation.
+#[test]
+fn the_window_is_checked() {
+    for (bad, says) in [
+        (
+            HyperParams {
+                actor_avg_window: 1,
+                ..hp()
+            },
+            "1 is the actor itself",
+        ),
+        (
+            HyperParams {
+                actor_avg_window: 1001,
+                ..hp()
+            },
+            "2..=1000",
+        ),
+        (
+            HyperParams {
+                actor_avg_window: 4,
+                actor_avg_rate: 0.01,
+                ..hp()
+            },
+            "set one of them",
+        ),
+    ] {
+        let e = Learner::new(Algo::Dac, S, A, &bad, 0).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                CoreError::Config {
+                    field: "actor_avg_window",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(e.to_string().contains(says), "{e}");
+    }
+    // An unusual window, so that its 8 bytes are unique in the payload; then patched to 2
+    // while the learner holds 3 snapshots.
+    let k = 977usize;
+    let mut l = learner(
+        Algo::Dac,
+        &HyperParams {
+            actor_avg_window: k,
+            ..hp()
+        },
+        4,
+    );
+    for _ in 0..3 {
+        l.push_window().unwrap();
+    }
+    let mut bytes = bincode::serialize(&l).expect("serialize");
+    let pat = (k as u64).to_le_bytes();
+    let at: Vec<usize> = (0..=bytes.len() - 8)
+        .filter(|&i| bytes[i..i + 8] == pat)
+        .collect();
+    assert_eq!(at.len(), 1, "the window's bytes are unique");
+    bytes[at[0]..at[0] + 8].copy_from_slice(&2u64.to_le_bytes());
+    let edited: Learner = bincode::deserialize(&bytes).expect("deserialize");
+    let e = edited.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("actor_avg_window") && e.contains("at most 2"),
+        "{e}"
+    );
+}

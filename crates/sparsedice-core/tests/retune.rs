@@ -151,3 +151,42 @@ fn other_changes_are_refused() {
     let e = sd.retune(&hp_ratio()).unwrap_err();
     assert!(e.to_string().contains("learning rates"), "{e}");
 }
+
+/// A fork may turn the window on (it starts with the next snapshot), shrink it (the oldest
+/// snapshots go and the mean is of the rest) and turn it off; training is untouched.
+#[test]
+fn the_window_can_be_turned_on_resized_and_off() {
+    let with = |k| HyperParams {
+        actor_avg_window: k,
+        ..hp()
+    };
+    let mut l = learner(Algo::Dac, &hp(), 10);
+    let mut plain = learner(Algo::Dac, &hp(), 10);
+    train(&mut l, 0, 2);
+    train(&mut plain, 0, 2);
+    l.retune(&with(4)).unwrap();
+    assert_eq!(l.averaged_actor(), Some(l.actor()));
+    assert_eq!(l.window().len(), 0);
+    let mut snaps = Vec::new();
+    for i in 0..4 {
+        train(&mut l, 2 + i, 1);
+        train(&mut plain, 2 + i, 1);
+        l.push_window().unwrap();
+        snaps.push(l.actor().clone());
+    }
+    assert_eq!(l.actor(), plain.actor(), "the window leaves training alone");
+    l.retune(&with(2)).unwrap();
+    assert_eq!(l.window().len(), 2);
+    let mean: Vec<f32> = (0..snaps[0].net.data.len())
+        .map(|j| {
+            let s = f64::from(snaps[2].net.data[j]) + f64::from(snaps[3].net.data[j]);
+            (s / 2.0) as f32
+        })
+        .collect();
+    assert_eq!(l.eval_actor().net.data, mean, "the mean of the two kept");
+    assert!(l.validate().is_ok());
+    l.retune(&hp()).unwrap();
+    assert!(l.averaged_actor().is_none());
+    assert_eq!(l.window().len(), 0);
+    assert!(l.validate().is_ok());
+}

@@ -3,7 +3,7 @@
 //! loop RNG, counters, normalization, the training env's exact snapshot, the interval
 //! accumulators of the next metrics row, and the metrics file length.
 //!
-//! File layout: magic `SDCKPT09` (the last two digits are the layout version), payload length (u64 LE), sha256 of the payload, bincode
+//! File layout: magic `SDCKPT10` (the last two digits are the layout version), payload length (u64 LE), sha256 of the payload, bincode
 //! payload. Written atomically (temp, fsync, rename, fsync dir).
 
 use crate::atomic;
@@ -19,7 +19,7 @@ use sparsedice_core::Learner;
 use std::path::Path;
 
 /// The file magic; its last two digits are the layout version.
-pub const MAGIC: &[u8; 8] = b"SDCKPT09";
+pub const MAGIC: &[u8; 8] = b"SDCKPT10";
 
 /// Sums over the current metrics interval; closing a row takes them (`mem::take`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -116,7 +116,7 @@ pub struct Config {
     pub checkpoint_keep_interval: u64,
     /// Also keep the policy of every evaluation whose env step is a multiple of this, as
     /// `policies/policy-<env step>.json` (0 = off; a multiple of `eval_interval`); with
-    /// `learner.actor_avg_rate`, the actor itself too, as `policy-raw-<env step>.json`.
+    /// `learner.actor_avg_rate` or `actor_avg_window`, the actor itself too, as `policy-raw-<env step>.json`.
     #[serde(deserialize_with = "count::u64")]
     pub policy_interval: u64,
     /// Run directory. Default: `<out_dir>/<config file stem>-s<seed>`.
@@ -503,6 +503,12 @@ mod tests {
             ("normalize_std_floor: -0.5", "normalize_std_floor"),
             ("learner: {actor_avg_rate: -0.001}", "actor_avg_rate"),
             ("learner: {actor_avg_rate: 2}", "actor_avg_rate"),
+            ("learner: {actor_avg_window: 1}", "actor_avg_window"),
+            ("learner: {actor_avg_window: 1001}", "actor_avg_window"),
+            (
+                "learner: {actor_avg_window: 8, actor_avg_rate: 2e-4}",
+                "actor_avg_window",
+            ),
             (
                 "algo: dac\nlearner: {dac: {disc_pu_prior: 1.0}}",
                 "dac.disc_pu_prior",

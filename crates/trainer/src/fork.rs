@@ -16,10 +16,11 @@ use std::path::{Path, PathBuf};
 
 /// Config keys a fork may change besides [`RESUME_FREE_KEYS`]: the rates
 /// [`sparsedice_core::Learner::retune`] accepts.
-pub const FORK_FREE_KEYS: [&str; 7] = [
+pub const FORK_FREE_KEYS: [&str; 8] = [
     "learner.nu_lr",
     "learner.pi_lr",
     "learner.actor_avg_rate",
+    "learner.actor_avg_window",
     "learner.dac.critic_lr",
     "learner.dac.disc_lr",
     "learner.dac.alpha_lr",

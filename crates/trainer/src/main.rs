@@ -249,7 +249,8 @@ struct ForkArgs {
     #[arg(long, value_name = "FILE")]
     checkpoint: Option<PathBuf>,
     /// Changes to the source's config (YAML values): the rates `learner.pi_lr`,
-    /// `learner.nu_lr`, `learner.actor_avg_rate`, `learner.dac.{critic,disc,alpha}_lr`,
+    /// `learner.nu_lr`, `learner.actor_avg_rate`, `learner.actor_avg_window`,
+    /// `learner.dac.{critic,disc,alpha}_lr`,
     /// `learner.disc_ratio.disc_lr`, and `max_env_steps`, `checkpoint_interval`,
     /// `checkpoint_keep_interval`, `policy_interval`, `demos_dir`.
     #[arg(long = "set", value_name = "KEY=VALUE")]

@@ -124,14 +124,12 @@ pub fn weighted_average(policies: &[(&Path, PolicyFile)], weights: &[f64]) -> Re
             policies[i].0.display()
         )));
     }
-    let total: f64 = weights.iter().sum();
-    if total <= 0.0 {
+    if weights.iter().sum::<f64>() <= 0.0 {
         return Err(bad(
             "the weights sum to 0: at least one must be positive".into()
         ));
     }
-    let mut sum = vec![0.0f64; first.actor.net.data.len()];
-    for ((path, p), &wt) in policies.iter().zip(weights) {
+    for (path, p) in policies {
         let (pa, fa) = (&p.actor, &first.actor);
         let differs = [
             (p.env_id != first.env_id, "env"),
@@ -157,15 +155,15 @@ pub fn weighted_average(policies: &[(&Path, PolicyFile)], weights: &[f64]) -> Re
                 ),
             });
         }
-        for (s, &w) in sum.iter_mut().zip(&p.actor.net.data) {
-            *s += wt * f64::from(w);
-        }
     }
+    let vectors: Vec<&[f32]> = policies
+        .iter()
+        .map(|(_, p)| &p.actor.net.data[..])
+        .collect();
     let mut out = policies[policies.len() - 1].1.clone();
     out.eval_return_mean = None;
-    for (o, s) in out.actor.net.data.iter_mut().zip(sum) {
-        *o = (s / total) as f32;
-    }
+    out.actor.net.data =
+        sparsedice_core::actor::weighted_mean(&vectors, weights).map_err(|e| bad(e.to_string()))?;
     Ok(out)
 }
 

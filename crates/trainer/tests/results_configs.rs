@@ -6,7 +6,7 @@ use trainer::Config;
 
 /// Keys added after some of the committed runs: their files lack these lines, and the default
 /// printed here is what those runs used.
-const ADDED_LATER: [&str; 12] = [
+const ADDED_LATER: [&str; 13] = [
     "  state_slope_weight: 0.0",
     "    bc_weight: 0.0",
     "    sac_expert_fraction: null",
@@ -18,6 +18,7 @@ const ADDED_LATER: [&str; 12] = [
     "normalize_std_floor: 0.0",
     "normalize_drop_constant: false",
     "  actor_avg_rate: 0.0",
+    "  actor_avg_window: 0",
     "checkpoint_keep_interval: 0",
 ];
 
@@ -57,24 +58,37 @@ fn committed_results_configs_print_back_unchanged() {
     let mut files = Vec::new();
     config_files(&root, &mut files);
     assert!(!files.is_empty(), "no config.yaml under {}", root.display());
+    let texts: Vec<String> = files
+        .iter()
+        .map(|p| std::fs::read_to_string(p).unwrap())
+        .collect();
+    // Keys newer than every stored run: no file has their lines yet.
+    let unseen: Vec<&str> = ADDED_LATER
+        .iter()
+        .copied()
+        .filter(|l| !texts.iter().any(|t| t.lines().any(|x| x == *l)))
+        .collect();
     let (mut exact, mut bad) = (0, Vec::new());
-    for p in &files {
-        let text = std::fs::read_to_string(p).unwrap();
+    for (p, text) in files.iter().zip(&texts) {
         let cfg =
-            Config::from_yaml(&text, &p.display().to_string()).unwrap_or_else(|e| panic!("{e}"));
+            Config::from_yaml(text, &p.display().to_string()).unwrap_or_else(|e| panic!("{e}"));
         let printed = cfg.to_yaml().unwrap();
-        // Exact, or exact but for the newest key (no stored run has it yet when it is added).
-        let newest = format!("{}\n", ADDED_LATER[ADDED_LATER.len() - 1]);
-        if printed == text || printed.replacen(&newest, "", 1) == text {
+        let mut without_unseen: String = printed
+            .lines()
+            .filter(|l| !unseen.contains(l))
+            .collect::<Vec<_>>()
+            .join("\n");
+        without_unseen.push('\n');
+        if printed == *text || without_unseen == *text {
             exact += 1;
-        } else if let Some(d) = difference(&text, &printed) {
+        } else if let Some(d) = difference(text, &printed) {
             bad.push(format!("{}: {d}", p.display()));
         }
     }
     assert!(bad.is_empty(), "{}", bad.join("\n"));
     assert!(
         exact > 0,
-        "no committed config printed back byte for byte (but for the newest key)"
+        "no committed config printed back byte for byte (but for keys no stored run has yet)"
     );
 }
 

@@ -54,11 +54,15 @@ pub(super) fn run_loop<'s>(
     let mut pending: Option<PendingEval<'s>> = None;
     let eval_seed = cfg.seed + 1;
 
-    // Spawn the evaluation of the actor to evaluate (the averaged one when `actor_avg_rate` is
-    // on, and then the actor itself too, on the same episodes); its row is written when it is
+    // Spawn the evaluation of the actor to evaluate (the averaged one when `actor_avg_rate` or
+    // `actor_avg_window` is on, and then the actor itself too, on the same episodes); its row is written when it is
     // joined.
     let spawn_eval =
-        |run: &mut Run, eval_env: &mut Option<Box<dyn Env>>| -> Option<PendingEval<'s>> {
+        |run: &mut Run, eval_env: &mut Option<Box<dyn Env>>| -> Result<Option<PendingEval<'s>>> {
+            // `actor_avg_window` takes its snapshot at every evaluation.
+            run.learner
+                .push_window()
+                .map_err(|e| run.diverged(e.to_string()))?;
             let row = run.take_row();
             let actor = run.learner.eval_actor().clone();
             let raw = run
@@ -67,7 +71,9 @@ pub(super) fn run_loop<'s>(
                 .map(|_| run.learner.actor().clone());
             // Kept for `policies/` only at the env steps that write it.
             let raw_actor = raw.clone().filter(|_| run.keeps_policy_at(row.env_step));
-            let mut env = eval_env.take()?;
+            let Some(mut env) = eval_env.take() else {
+                return Ok(None);
+            };
             let (a, norm, episodes) = (
                 actor.clone(),
                 run.expert.normalizer.clone(),
@@ -84,16 +90,16 @@ pub(super) fn run_loop<'s>(
                 };
                 (env, r)
             });
-            Some(PendingEval {
+            Ok(Some(PendingEval {
                 row,
                 actor,
                 raw_actor,
                 handle,
-            })
+            }))
         };
 
     if fresh {
-        pending = spawn_eval(run, &mut eval_env);
+        pending = spawn_eval(run, &mut eval_env)?;
     }
     let mut last_return = f64::NAN;
     while run.state.env_step < cfg.max_env_steps {
@@ -153,7 +159,7 @@ pub(super) fn run_loop<'s>(
             if let Some(p) = pending.take() {
                 last_return = run.finish_eval(p, &mut eval_env, pb)?;
             }
-            pending = spawn_eval(run, &mut eval_env);
+            pending = spawn_eval(run, &mut eval_env)?;
         }
         if checkpoint_due {
             if let Some(p) = pending.take() {
