@@ -486,14 +486,12 @@ impl Learner {
             (false, true) => self.avg_pi = None,
             _ => {}
         }
-        let k = hp.actor_avg_window;
-        if k == 0 {
-            self.window.clear();
-        } else if self.hp.actor_avg_window == 0 {
+        let (k, was) = (hp.actor_avg_window, self.hp.actor_avg_window);
+        if k == 0 || was == 0 {
             // A new window starts with the actor's next snapshot; until then the average is
             // the one kept (the actor, or the Polyak average it replaces).
             self.window.clear();
-        } else if k != self.hp.actor_avg_window {
+        } else if k != was {
             while self.window.len() > k {
                 self.window.pop_front();
             }
