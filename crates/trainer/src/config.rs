@@ -116,7 +116,8 @@ pub struct Config {
     pub checkpoint_keep_interval: u64,
     /// Also keep the policy of every evaluation whose env step is a multiple of this, as
     /// `policies/policy-<env step>.json` (0 = off; a multiple of `eval_interval`); with
-    /// `learner.actor_avg_rate` or `actor_avg_window`, the actor itself too, as `policy-raw-<env step>.json`.
+    /// `learner.actor_avg_rate` or `actor_avg_window`, the actor itself too, as
+    /// `policy-raw-<env step>.json`.
     #[serde(deserialize_with = "count::u64")]
     pub policy_interval: u64,
     /// Run directory. Default: `<out_dir>/<config file stem>-s<seed>`.

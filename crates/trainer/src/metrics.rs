@@ -74,8 +74,8 @@ pub struct Row {
     /// Mean true return of the training episodes finished since the previous row.
     pub train_return_mean: Option<f64>,
     pub eval: EvalSummary,
-    /// With `learner.actor_avg_rate` or `actor_avg_window` on, `eval` is the averaged actor's; this is the mean
-    /// return of the actor itself on the same episodes (`None` when off).
+    /// With `learner.actor_avg_rate` or `actor_avg_window` on, `eval` is the averaged actor's;
+    /// this is the mean return of the actor itself on the same episodes (`None` when off).
     pub eval_raw_return_mean: Option<f64>,
     /// Mean losses over the updates since the previous row.
     pub nu_loss: Option<f64>,
