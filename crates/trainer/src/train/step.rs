@@ -55,8 +55,8 @@ pub(super) fn run_loop<'s>(
     let eval_seed = cfg.seed + 1;
 
     // Spawn the evaluation of the actor to evaluate (the averaged one when `actor_avg_rate` or
-    // `actor_avg_window` is on, and then the actor itself too, on the same episodes); its row is written when it is
-    // joined.
+    // `actor_avg_window` is on, and then the actor itself too, on the same episodes); its row
+    // is written when it is joined.
     let spawn_eval =
         |run: &mut Run, eval_env: &mut Option<Box<dyn Env>>| -> Result<Option<PendingEval<'s>>> {
             // `actor_avg_window` takes its snapshot at every evaluation.
