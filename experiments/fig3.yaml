@@ -47,9 +47,9 @@ scales:
         bc: {}
         valuedice: {learner.hidden: 64}
         sparsedice-paper: {learner.hidden: 64}
-        dac: {max_env_steps: 30000, eval_interval: 1000}
+        dac: {max_env_steps: 30000, eval_interval: 1000, updates_per_step: 1, learner.pi_lr: 5e-5}
         sparsedice: {learner.hidden: 64}
-        recommended: {max_env_steps: 30000, eval_interval: 1000}
+        recommended: {max_env_steps: 30000, eval_interval: 1000, updates_per_step: 1, learner.pi_lr: 5e-5}
     exclude:
       - {env: halfcheetah, method: dac}
       - {env: halfcheetah, method: recommended}

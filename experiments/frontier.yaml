@@ -38,7 +38,7 @@ scales:
     set: {max_env_steps: 8000, eval_interval: 500}
     axes:
       method:
-        recommended: {max_env_steps: 30000, eval_interval: 1000}
+        recommended: {max_env_steps: 30000, eval_interval: 1000, updates_per_step: 1, learner.pi_lr: 5e-5}
         sparsedice: {learner.hidden: 64}
   paper:
     seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
