@@ -30,9 +30,10 @@ labels:
   t500: Periodic(500), 20
 figure: {x: env_step, cols: method, series: t}
 scales:
-  # The short-run method at hidden 64 and 8k env steps; the recommended method at the reference
-  # size to 30k env steps (0.9 core-h per run; its t20 and t100 runs are fig3's); the reference
-  # DAC only at the paper scale (fig3 measures it at t20 and t100).
+  # The short-run method at hidden 64 and 8k env steps; the recommended method at hidden 256
+  # to 30k env steps at 1 update per env step, actor lr 5e-5, as in fig3's reduced scale (its
+  # t20 and t100 runs are fig3's; the configs' 5 updates per env step are in results/sparse,
+  # dacln-h-p*); the reference DAC only at the paper scale (fig3 measures it at t20 and t100).
   reduced:
     seeds: [0, 1, 2]
     set: {max_env_steps: 8000, eval_interval: 500}
