@@ -6,6 +6,9 @@ title: "Frontier: the recommended method and SparseDice + state slope from 500 d
 claim: "(Not the paper's.) The recommended method reaches 80% of the expert down to some example count; which one?"
 config: configs/{env}-{method}.yaml
 expert_return: {Hopper: 3722.0, HalfCheetah: 4145.3, Walker2d: 5385.9, Ant: 4797.6}
+# The recommended arm's t20 and t100 runs are fig3's (same resolved configs): with --results
+# they are copied from results/fig3, not trained again.
+reuse: [fig3]
 set: {num_trajectories: 10}
 axes:
   env: [hopper]
@@ -32,7 +35,7 @@ figure: {x: env_step, cols: method, series: t}
 scales:
   # The short-run method at hidden 64 and 8k env steps; the recommended method at hidden 256
   # to 30k env steps at 1 update per env step, actor lr 5e-5, as in fig3's reduced scale (its
-  # t20 and t100 runs are fig3's; the configs' 5 updates per env step are in results/sparse,
+  # t20 and t100 runs are fig3's, by `reuse`; the configs' 5 updates per env step are in results/sparse,
   # dacln-h-p*); the reference DAC only at the paper scale (fig3 measures it at t20 and t100).
   reduced:
     seeds: [0, 1, 2]

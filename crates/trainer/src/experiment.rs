@@ -33,7 +33,11 @@
 //! ```
 //! Overrides apply in the order experiment `set`, scale `set`, axis values (in axis order),
 //! then the scale's per-value overrides. `exclude` may also stand at the top level (every
-//! scale); a left-out combination is an empty cell of the figure.
+//! scale); a left-out combination is an empty cell of the figure. `reuse: [fig3]` lets the
+//! stored runs of another experiment at the same scale stand in for this one's runs of the
+//! same resolved config: with `--results`, such a run is not trained but copied into this
+//! experiment's store under its own name, its `run.json` naming the source
+//! (`reused_from: fig3/reduced/<run>`).
 
 use crate::config::Config;
 use crate::error::{Result, TrainError};
@@ -75,6 +79,8 @@ struct File {
     scales: Mapping,
     #[serde(default)]
     exclude: Vec<Mapping>,
+    #[serde(default)]
+    reuse: Vec<String>,
 }
 
 #[derive(Deserialize)]
@@ -141,6 +147,9 @@ pub struct Experiment {
     pub series: String,
     /// Every scale the file defines, in file order.
     pub scales: Vec<String>,
+    /// Experiments whose stored runs (same scale) stand in for this one's runs of the same
+    /// config (`reuse:`), so a run two figures share is trained once.
+    pub reuse: Vec<String>,
 }
 
 /// One run's place in its experiment (`run.json` in the results store).
@@ -152,6 +161,8 @@ pub struct RunLabels {
     pub axes: Vec<(String, String)>,
     pub seed: u64,
     pub expert_return: Option<f64>,
+    /// `<experiment>/<scale>/<run>` of the stored run this one is a copy of (`reuse:`).
+    pub reused_from: Option<String>,
 }
 
 impl RunLabels {
@@ -161,13 +172,17 @@ impl RunLabels {
             .iter()
             .map(|(k, v)| (k.clone(), json!(v)))
             .collect();
-        json!({
+        let mut v = json!({
             "experiment": self.experiment,
             "scale": self.scale,
             "axes": axes,
             "seed": self.seed,
             "expert_return": self.expert_return,
-        })
+        });
+        if let Some(from) = &self.reused_from {
+            v["reused_from"] = json!(from);
+        }
+        v
     }
 }
 
@@ -473,6 +488,14 @@ impl Experiment {
                 )));
             }
         }
+        let mut seen = BTreeSet::new();
+        for r in &f.reuse {
+            if !safe_name(r) || *r == f.experiment || !seen.insert(r.as_str()) {
+                return Err(bad(format!(
+                    "`reuse: {r}`: must name another experiment, once (results/<experiment>)"
+                )));
+            }
+        }
         let mut sets = overrides(&f.set, &bad, "set")?;
         sets.extend(overrides(&s.set, &bad, &format!("scales.{scale}.set"))?);
         let exp = Experiment {
@@ -494,6 +517,7 @@ impl Experiment {
             cols: fig.cols.clone(),
             series: fig.series.clone(),
             scales,
+            reuse: f.reuse,
         };
         if exp.is_empty() {
             return Err(bad(format!(
@@ -592,6 +616,7 @@ impl Experiment {
                             .collect(),
                         seed,
                         expert_return: self.expert_return.get(demos::base_name(&cfg.env)).copied(),
+                        reused_from: None,
                     },
                     cfg,
                 });
@@ -707,6 +732,74 @@ pub fn stored_run(
     Ok(step.filter(|&t| t >= cfg.max_env_steps))
 }
 
+/// A finished run in the store of an experiment that another one `reuse`s.
+#[derive(Clone, Debug)]
+pub struct StoredRun {
+    pub dir: PathBuf,
+    /// `<experiment>/<scale>/<run>`: what `run.json`'s `reused_from` records.
+    pub id: String,
+    config: Value,
+    env_step: u64,
+}
+
+/// The finished runs of the experiments `exp` reuses, at its scale, in `results` (sorted by
+/// experiment, then run name). A run whose files cannot be read is an error naming it.
+pub fn reusable_runs(exp: &Experiment, results: &Path) -> Result<Vec<StoredRun>> {
+    let mut out = Vec::new();
+    for other in &exp.reuse {
+        let root = results.join(other).join(&exp.scale);
+        let Ok(entries) = std::fs::read_dir(&root) else {
+            continue;
+        };
+        let mut dirs: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.join("config.yaml").is_file())
+            .collect();
+        dirs.sort();
+        for dir in dirs {
+            let status = RunDir { path: dir.clone() }.read_json("status.json")?;
+            let Some(env_step) = status
+                .as_ref()
+                .filter(|s| s["state"].as_str() == Some("complete"))
+                .and_then(|s| s["env_step"].as_u64())
+            else {
+                continue;
+            };
+            let path = dir.join("config.yaml");
+            let text = std::fs::read_to_string(&path).map_err(|e| TrainError::io(&path, e))?;
+            let cfg = Config::from_yaml(&text, &path.display().to_string())?;
+            let name = dir
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            out.push(StoredRun {
+                id: format!("{other}/{}/{name}", exp.scale),
+                config: crate::rundir::config_value(&cfg)?,
+                env_step,
+                dir,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// The first of `runs` that is the run `cfg` trains, to its end (the keys that do not change
+/// training aside; same `max_env_steps`).
+pub fn find_reusable<'a>(runs: &'a [StoredRun], cfg: &Config) -> Result<Option<&'a StoredRun>> {
+    let want = crate::rundir::config_value(cfg)?;
+    Ok(runs.iter().find(|r| {
+        r.env_step >= cfg.max_env_steps
+            && r.config["max_env_steps"] == want["max_env_steps"]
+            && crate::rundir::first_difference(
+                &r.config,
+                &want,
+                "",
+                &crate::rundir::RESUME_FREE_KEYS,
+            )
+            .is_none()
+    }))
+}
+
 /// Copies a finished run (`run_dir`, config `cfg`) into the results store at
 /// `<results>/<experiment>/<scale>/<run name>/` with its `run.json`, and writes the
 /// experiment's `figure.json` beside it. Refuses to overwrite a stored run of a different
@@ -722,7 +815,19 @@ pub fn publish(
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let dest = exp.dir(results).join(&name);
+    publish_as(exp, results, run_dir, &name, cfg, labels)
+}
+
+/// [`publish`] under the run name `name` (a reused run keeps its own directory's name).
+pub fn publish_as(
+    exp: &Experiment,
+    results: &Path,
+    run_dir: &Path,
+    name: &str,
+    cfg: &Config,
+    labels: &RunLabels,
+) -> Result<bool> {
+    let dest = exp.dir(results).join(name);
     // The run directory must hold this experiment's run, and the store a run of the same
     // config (or a shorter one that this run extends).
     if let Some(diff) = difference(&run_dir.join("config.yaml"), cfg)? {

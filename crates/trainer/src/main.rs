@@ -521,12 +521,19 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
     }
     let mut jobs = trainer::sweep::jobs(&spec)?;
     if let (Some(exp), Some(results)) = (&experiment, &a.results) {
-        let n = trainer::sweep::mark_stored(exp, &mut jobs, results)?;
+        let (n, reused) = trainer::sweep::mark_stored(exp, &mut jobs, results)?;
         if n > 0 {
             eprintln!(
                 "sweep: {n} of {} runs are finished in {}: not rerun",
                 jobs.len(),
                 exp.dir(results).display()
+            );
+        }
+        if reused > 0 {
+            eprintln!(
+                "sweep: {reused} of {} runs are finished in the store of {} (`reuse`): not rerun",
+                jobs.len(),
+                exp.reuse.join(", ")
             );
         }
     }
@@ -614,8 +621,9 @@ fn run_sweep(a: SweepArgs) -> Result<i32, TrainError> {
                 j.log().display()
             );
         }
-        let dir = match (&experiment, &a.results, j.stored) {
-            (Some(exp), Some(results), Some(_)) => exp.dir(results).join(j.name()),
+        let dir = match (&experiment, &a.results, j.stored, &j.reused) {
+            (_, _, _, Some(r)) => r.dir.clone(),
+            (Some(exp), Some(results), Some(_), None) => exp.dir(results).join(j.name()),
             _ => j.run_dir.clone(),
         };
         if let Ok(s) = trainer::summary::summarize(&dir, a.last) {

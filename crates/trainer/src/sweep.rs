@@ -54,6 +54,9 @@ pub struct Job {
     /// The env step of its finished copy in the results store (`--results`, see
     /// [`mark_stored`]): such a run is done wherever its run directory is.
     pub stored: Option<u64>,
+    /// The stored run of another experiment that stands for this one (`reuse:`, see
+    /// [`mark_stored`]); it is copied into this experiment's store when the sweep publishes.
+    pub reused: Option<crate::experiment::StoredRun>,
 }
 
 impl Job {
@@ -262,6 +265,7 @@ fn experiment_jobs(spec: &SweepSpec, exp: &Experiment) -> Result<Vec<Job>> {
             cfg,
             labels: Some(run.labels),
             stored: None,
+            reused: None,
         });
     }
     Ok(jobs)
@@ -344,6 +348,7 @@ pub fn jobs(spec: &SweepSpec) -> Result<Vec<Job>> {
                 cfg: cfg.clone(),
                 labels: None,
                 stored: None,
+                reused: None,
             });
         }
     }
@@ -351,31 +356,49 @@ pub fn jobs(spec: &SweepSpec) -> Result<Vec<Job>> {
 }
 
 /// `--results DIR`: marks the runs the store already holds finished, with the same config, as
-/// done (so a fresh checkout of the repository does not rerun its committed results); returns
-/// how many. A stored run of another config under a run's name is an error.
-pub fn mark_stored(exp: &Experiment, jobs: &mut [Job], results: &Path) -> Result<usize> {
+/// done (so a fresh checkout of the repository does not rerun its committed results), then,
+/// among the rest, those a store of an experiment it `reuse`s holds finished with the same
+/// config; returns how many of each. A stored run of another config under a run's name is an
+/// error.
+pub fn mark_stored(exp: &Experiment, jobs: &mut [Job], results: &Path) -> Result<(usize, usize)> {
     let mut n = 0;
     for job in jobs.iter_mut() {
         job.stored = crate::experiment::stored_run(exp, results, &job.name(), &job.cfg)?;
         n += usize::from(job.stored.is_some());
     }
-    Ok(n)
+    let others = crate::experiment::reusable_runs(exp, results)?;
+    let mut reused = 0;
+    for job in jobs.iter_mut().filter(|j| j.stored.is_none()) {
+        if let Some(r) = crate::experiment::find_reusable(&others, &job.cfg)? {
+            job.stored = Some(job.cfg.max_env_steps);
+            job.reused = Some(r.clone());
+            reused += 1;
+        }
+    }
+    Ok((n, reused))
 }
 
 /// `--results DIR`: copies every finished run of an experiment's sweep into the results store
-/// (see [`crate::experiment::publish`]) and rewrites its `figure.json`; returns how many runs
-/// were new or changed. Runs not done are left out; a stored run of a different config under
-/// the same name is an error.
+/// (see [`crate::experiment::publish`]), and every run it reuses from another experiment's
+/// store with `reused_from` in its `run.json`, and rewrites its `figure.json`; returns how many
+/// runs were new or changed. Runs not done are left out; a stored run of a different config
+/// under the same name is an error.
 pub fn publish_done(exp: &Experiment, jobs: &[Job], results: &Path) -> Result<usize> {
     let mut changed = 0;
     for job in jobs {
         let Some(labels) = &job.labels else { continue };
-        if job.stored.is_none()
-            && matches!(run_state(job), RunState::Done { .. })
-            && crate::experiment::publish(exp, results, &job.run_dir, &job.cfg, labels)?
-        {
-            changed += 1;
-        }
+        let copied = if let Some(r) = &job.reused {
+            let labels = crate::experiment::RunLabels {
+                reused_from: Some(r.id.clone()),
+                ..labels.clone()
+            };
+            crate::experiment::publish_as(exp, results, &r.dir, &job.name(), &job.cfg, &labels)?
+        } else {
+            job.stored.is_none()
+                && matches!(run_state(job), RunState::Done { .. })
+                && crate::experiment::publish(exp, results, &job.run_dir, &job.cfg, labels)?
+        };
+        changed += usize::from(copied);
     }
     // The layout can change with no run changing (an arm added whose runs were copied in).
     let dir = exp.dir(results);

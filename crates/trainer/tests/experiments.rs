@@ -1,7 +1,8 @@
 //! Experiment files end to end: every committed `experiments/*.yaml` resolves at every scale;
 //! a tiny experiment runs through `trainer sweep --results`, is skipped when rerun and, from a
-//! fresh checkout, not rerun from the store; the store refuses a run of another config under the
-//! same name; `--dry-run` prints an estimate.
+//! fresh checkout, not rerun from the store; an experiment that `reuse`s it copies the stored
+//! run of the same config instead of training it; the store refuses a run of another config
+//! under the same name; `--dry-run` prints an estimate.
 
 mod support;
 use support::trainer_bin;
@@ -198,6 +199,77 @@ fn a_tiny_experiment_runs_into_the_results_store() {
     ok(&sweep(&dir, &[&fresh[..], &["--publish"]].concat()));
     assert!(store.join("figure.json").is_file());
     assert!(!dir.join("fresh").exists());
+    // An experiment that `reuse`s tiny: its run of the same config as a stored one of tiny is
+    // copied from the store under its own name (marked `reused_from`), not trained; the other
+    // is trained. Naming itself is refused.
+    let reuser = dir.join("reuser.yaml");
+    let write_reuser = |reuse: &str| {
+        std::fs::write(
+            &reuser,
+            format!(
+                "experiment: reuser\ntitle: R\nclaim: None.\nconfig: '{}/base-{{method}}.yaml'\n\
+                 reuse: [{reuse}]\naxes:\n  method: [bc]\n  t:\n    five: {{sampler.t: 5}}\n    seven: {{sampler.t: 7}}\n\
+                 figure: {{series: t}}\nscales:\n  tiny: {{seeds: [1], set: {{max_env_steps: 100}}}}\n",
+                dir.display()
+            ),
+        )
+        .unwrap();
+    };
+    write_reuser("reuser");
+    let r_s = reuser.to_str().unwrap();
+    let r_args = [
+        r_s,
+        "--scale",
+        "tiny",
+        "--results",
+        "store",
+        "--out-dir",
+        "r",
+    ];
+    let o = sweep(&dir, &[&r_args[..], &["--list"]].concat());
+    assert_ne!(o.status.code(), Some(0));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("`reuse: reuser`"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    write_reuser("tiny");
+    let o = sweep(&dir, &r_args);
+    ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("1 of 2 runs are finished in the store of tiny"),
+        "{err}"
+    );
+    assert!(
+        !dir.join("r/reuser/tiny/bc-five-s1").exists(),
+        "a reused run was trained"
+    );
+    assert!(dir.join("r/reuser/tiny/bc-seven-s1/metrics.csv").is_file());
+    let copy = dir.join("store/reuser/tiny/bc-five-s1");
+    for f in ["metrics.csv", "losses.csv", "config.yaml", "meta.json"] {
+        assert_eq!(
+            std::fs::read(copy.join(f)).unwrap(),
+            std::fs::read(store.join("bc-t5-s1").join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let labels: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(copy.join("run.json")).unwrap()).unwrap();
+    assert_eq!(labels["experiment"], "reuser");
+    assert_eq!(labels["axes"]["t"], "five");
+    assert_eq!(labels["reused_from"], "tiny/tiny/bc-t5-s1");
+    let own: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.join("store/reuser/tiny/bc-seven-s1/run.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(own.get("reused_from").is_none(), "{own}");
+    // Rerun: the copy is now the experiment's own stored run; nothing changes.
+    let o = sweep(&dir, &r_args);
+    ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("2 of 2 runs are finished in store"), "{err}");
+    assert!(err.contains("0 finished runs new or changed"), "{err}");
     // The store holds a run of another config under the same name: refused, naming it.
     let stored = store.join("bc-t5-s1/config.yaml");
     let text = std::fs::read_to_string(&stored).unwrap();
