@@ -33,8 +33,9 @@
 //! ```
 //! Overrides apply in the order experiment `set`, scale `set`, axis values (in axis order),
 //! then the scale's per-value overrides. `exclude` may also stand at the top level (every
-//! scale); a left-out combination is an empty cell of the figure. `reuse: [fig3]` lets the
-//! stored runs of another experiment at the same scale stand in for this one's runs of the
+//! scale); a left-out combination is an empty cell of the figure. `reuse: [fig3]` (fig3.yaml
+//! beside this file) lets the stored runs of that experiment at the same scale stand in for
+//! this one's runs of the
 //! same resolved config: with `--results`, such a run is not trained but copied into this
 //! experiment's store under its own name, its `run.json` naming the source
 //! (`reused_from: fig3/reduced/<run>`).
@@ -493,6 +494,14 @@ impl Experiment {
             if !safe_name(r) || *r == f.experiment || !seen.insert(r.as_str()) {
                 return Err(bad(format!(
                     "`reuse: {r}`: must name another experiment, once (results/<experiment>)"
+                )));
+            }
+            // A typo would silently train every run again: the file must be beside this one.
+            let sibling = path.with_file_name(format!("{r}.yaml"));
+            if !sibling.is_file() {
+                return Err(bad(format!(
+                    "`reuse: {r}`: no experiment file {} beside this one",
+                    sibling.display()
                 )));
             }
         }

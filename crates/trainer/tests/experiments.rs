@@ -233,6 +233,14 @@ fn a_tiny_experiment_runs_into_the_results_store() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
+    write_reuser("tiniest");
+    let o = sweep(&dir, &[&r_args[..], &["--list"]].concat());
+    assert_ne!(o.status.code(), Some(0));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("no experiment file"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     write_reuser("tiny");
     let o = sweep(&dir, &r_args);
     ok(&o);
