@@ -35,10 +35,9 @@
 //! then the scale's per-value overrides. `exclude` may also stand at the top level (every
 //! scale); a left-out combination is an empty cell of the figure. `reuse: [fig3]` (fig3.yaml
 //! beside this file) lets the stored runs of that experiment at the same scale stand in for
-//! this one's runs of the
-//! same resolved config: with `--results`, such a run is not trained but copied into this
-//! experiment's store under its own name, its `run.json` naming the source
-//! (`reused_from: fig3/reduced/<run>`).
+//! this one's runs of the same resolved config: with `--results`, such a run is not trained
+//! but copied into this experiment's store under its own name, its `run.json` naming the
+//! source (`reused_from: fig3/reduced/<run>`).
 
 use crate::config::Config;
 use crate::error::{Result, TrainError};
