@@ -1,0 +1,82 @@
+env: Walker2d
+env_options:
+  ant_contact_forces: true
+  terminate_when_unhealthy: true
+algo: dac
+seed: 1
+demos: null
+demos_dir: /work/shared/experts/datasets
+num_trajectories: 10
+sampler:
+  kind: periodic
+  t: 20
+  offset: random
+normalize_with: kept
+normalize_std_floor: 0.0
+normalize_drop_constant: false
+max_env_steps: 200000
+updates_per_step: 1
+random_steps: 2000
+start_training: 1000
+batch_size: 256
+action_noise: 0.1
+exploration: auto
+absorbing_per_episode: 10
+replay_capacity: null
+eval_interval: 1000
+eval_episodes: 10
+checkpoint_interval: 5000
+checkpoint_keep_interval: 0
+policy_interval: 1000
+run_dir: null
+out_dir: runs
+learner:
+  gamma: 0.99
+  alpha: 0.1
+  gp_weight: 10.0
+  orth_weight: 0.0001
+  nu_lr: 0.001
+  pi_lr: 0.00005
+  adam_beta1: 0.9
+  adam_beta2: 0.999
+  adam_eps: 1e-7
+  hidden: 256
+  log_std_min: -5.0
+  log_std_max: 2.0
+  tau: 0.005
+  nu_sigmoid: null
+  gp_on: output
+  state_slope_weight: 0.0
+  weights:
+    expert_contrastive: 0.0
+    rb_contrastive: 0.0
+    rb_expert: 0.0
+    expert_mean: 1.0
+    bellman: 1.0
+    bc: 10.0
+    self_imitation: 0.0
+  contrast_actions: expert
+  batch_norm: none
+  share_samples: true
+  bc_clip: 1e-6
+  bc_loss: nll
+  threads: 1
+  dac:
+    critic_lr: 0.001
+    disc_lr: 0.001
+    disc_gp_weight: 10.0
+    disc_hidden: 256
+    alpha_init: 0.1
+    alpha_lr: 0.001
+    learn_alpha: true
+    target_entropy: null
+    actor_update_freq: 1
+    bc_weight: 0.0
+    sac_expert_fraction: null
+    reward: logit
+    disc_state_slope_weight: 0.0
+    disc_pu_prior: 0.0
+    critic_layer_norm: true
+  disc_ratio: null
+  actor_avg_rate: 0.0
+  actor_avg_window: 16
