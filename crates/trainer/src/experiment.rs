@@ -676,16 +676,37 @@ pub struct PlannedRun {
 /// How a stored or run config stands against the experiment's `cfg`: `None` when it is the
 /// same run (the keys that do not change training aside), else what differs.
 fn difference(yaml_path: &Path, cfg: &Config) -> Result<Option<String>> {
+    run_difference(&read_config(yaml_path)?, cfg)
+}
+
+fn read_config(yaml_path: &Path) -> Result<Config> {
     let text = std::fs::read_to_string(yaml_path).map_err(|e| TrainError::io(yaml_path, e))?;
-    if let Some(diff) = crate::rundir::config_difference(&text, cfg)? {
+    Config::from_yaml(&text, &yaml_path.display().to_string())
+}
+
+/// [`difference`] of a parsed config: what training reads, then the budget.
+fn run_difference(saved: &Config, cfg: &Config) -> Result<Option<String>> {
+    if let Some(diff) = crate::rundir::configs_differ(saved, cfg)? {
         return Ok(Some(diff));
     }
-    let saved = Config::from_yaml(&text, &yaml_path.display().to_string())?;
     Ok((saved.max_env_steps != cfg.max_env_steps).then(|| {
         format!(
             "`max_env_steps`: {} against the experiment's {}",
             saved.max_env_steps, cfg.max_env_steps
         )
+    }))
+}
+
+/// The env step of the run in `dir` when its `status.json` says it is complete.
+fn complete_step(dir: &Path) -> Result<Option<u64>> {
+    let status = RunDir {
+        path: dir.to_path_buf(),
+    }
+    .read_json("status.json")?;
+    Ok(status.and_then(|s| {
+        (s["state"].as_str() == Some("complete"))
+            .then(|| s["env_step"].as_u64())
+            .flatten()
     }))
 }
 
@@ -700,10 +721,9 @@ fn check_stored(dest: &Path, cfg: &Config) -> Result<bool> {
     let Some(diff) = difference(&stored, cfg)? else {
         return Ok(true);
     };
-    let text = std::fs::read_to_string(&stored).map_err(|e| TrainError::io(&stored, e))?;
-    let shorter = Config::from_yaml(&text, "<stored config>")
-        .is_ok_and(|c| c.max_env_steps < cfg.max_env_steps)
-        && crate::rundir::config_difference(&text, cfg)?.is_none();
+    let saved = read_config(&stored)?;
+    let shorter = saved.max_env_steps < cfg.max_env_steps
+        && crate::rundir::configs_differ(&saved, cfg)?.is_none();
     if shorter {
         return Ok(false);
     }
@@ -730,14 +750,7 @@ pub fn stored_run(
     if !check_stored(&dest, cfg)? {
         return Ok(None);
     }
-    let dir = RunDir { path: dest };
-    let status = dir.read_json("status.json")?;
-    let step = status.as_ref().and_then(|s| {
-        (s["state"].as_str() == Some("complete"))
-            .then(|| s["env_step"].as_u64())
-            .flatten()
-    });
-    Ok(step.filter(|&t| t >= cfg.max_env_steps))
+    Ok(complete_step(&dest)?.filter(|&t| t >= cfg.max_env_steps))
 }
 
 /// A finished run in the store of an experiment that another one `reuse`s.
@@ -746,7 +759,7 @@ pub struct StoredRun {
     pub dir: PathBuf,
     /// `<experiment>/<scale>/<run>`: what `run.json`'s `reused_from` records.
     pub id: String,
-    config: Value,
+    cfg: Config,
     env_step: u64,
 }
 
@@ -755,8 +768,7 @@ pub struct StoredRun {
 pub fn reusable_runs(exp: &Experiment, results: &Path) -> Result<Vec<StoredRun>> {
     let mut out = Vec::new();
     for other in &exp.reuse {
-        let root = results.join(other).join(&exp.scale);
-        let Ok(entries) = std::fs::read_dir(&root) else {
+        let Ok(entries) = std::fs::read_dir(results.join(other).join(&exp.scale)) else {
             continue;
         };
         let mut dirs: Vec<PathBuf> = entries
@@ -765,24 +777,16 @@ pub fn reusable_runs(exp: &Experiment, results: &Path) -> Result<Vec<StoredRun>>
             .collect();
         dirs.sort();
         for dir in dirs {
-            let status = RunDir { path: dir.clone() }.read_json("status.json")?;
-            let Some(env_step) = status
-                .as_ref()
-                .filter(|s| s["state"].as_str() == Some("complete"))
-                .and_then(|s| s["env_step"].as_u64())
-            else {
+            let Some(env_step) = complete_step(&dir)? else {
                 continue;
             };
-            let path = dir.join("config.yaml");
-            let text = std::fs::read_to_string(&path).map_err(|e| TrainError::io(&path, e))?;
-            let cfg = Config::from_yaml(&text, &path.display().to_string())?;
             let name = dir
                 .file_name()
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_default();
             out.push(StoredRun {
                 id: format!("{other}/{}/{name}", exp.scale),
-                config: crate::rundir::config_value(&cfg)?,
+                cfg: read_config(&dir.join("config.yaml"))?,
                 env_step,
                 dir,
             });
@@ -791,21 +795,15 @@ pub fn reusable_runs(exp: &Experiment, results: &Path) -> Result<Vec<StoredRun>>
     Ok(out)
 }
 
-/// The first of `runs` that is the run `cfg` trains, to its end (the keys that do not change
-/// training aside; same `max_env_steps`).
+/// The first of `runs` that is the run `cfg` trains (the same rule as the store's own check),
+/// finished.
 pub fn find_reusable<'a>(runs: &'a [StoredRun], cfg: &Config) -> Result<Option<&'a StoredRun>> {
-    let want = crate::rundir::config_value(cfg)?;
-    Ok(runs.iter().find(|r| {
-        r.env_step >= cfg.max_env_steps
-            && r.config["max_env_steps"] == want["max_env_steps"]
-            && crate::rundir::first_difference(
-                &r.config,
-                &want,
-                "",
-                &crate::rundir::RESUME_FREE_KEYS,
-            )
-            .is_none()
-    }))
+    for r in runs {
+        if r.env_step >= cfg.max_env_steps && run_difference(&r.cfg, cfg)?.is_none() {
+            return Ok(Some(r));
+        }
+    }
+    Ok(None)
 }
 
 /// Copies a finished run (`run_dir`, config `cfg`) into the results store at

@@ -149,7 +149,12 @@ pub fn name_for(config: &Path, cfg: &Config, sets: &[String]) -> PathBuf {
 /// current one, ignoring `RESUME_FREE_KEYS`.
 pub fn config_difference(saved_yaml: &str, current: &Config) -> Result<Option<String>> {
     let saved: Config = Config::from_yaml(saved_yaml, "<checkpoint config>")?;
-    let (a, b) = (config_value(&saved)?, config_value(current)?);
+    configs_differ(&saved, current)
+}
+
+/// [`config_difference`] of two parsed configs.
+pub fn configs_differ(saved: &Config, current: &Config) -> Result<Option<String>> {
+    let (a, b) = (config_value(saved)?, config_value(current)?);
     Ok(first_difference(&a, &b, "", &RESUME_FREE_KEYS)
         .map(|(k, va, vb)| format!("`{k}`: run has {va}, config has {vb}")))
 }
