@@ -499,10 +499,14 @@ impl HyperParams {
                 why: format!("is for valuedice and sparsedice, not {}", algo.name()),
             });
         }
-        if algo == Algo::Dac && self.threads != 1 {
+        if algo == Algo::Dac && self.threads != 1 && self.dac_params().disc_pu_prior != 0.0 {
             return Err(CoreError::Config {
                 field: "threads",
-                why: format!("the DAC update runs on one thread, got {}", self.threads),
+                why: format!(
+                    "dac.disc_pu_prior clips the whole batch's risk, so its update runs on one \
+                     thread, got {}",
+                    self.threads
+                ),
             });
         }
         Ok(())

@@ -20,6 +20,12 @@
 //! `log π(a|s) = Σ_j [−½ε_j² − log σ_j − ½ log 2π − log(1 − tanh² u_j)]` with
 //! `u = μ + σ ε`, the last term computed as `2 (log 2 − u − softplus(−2u))` (TFP's Tanh
 //! bijector), so `∂ log π/∂u_j = 2 a_j`.
+//!
+//! **Threads.** With `threads` = T > 1 each step splits both batches into T contiguous
+//! shares, one per scoped thread. A share's loss is its rows' sum times the whole batch's
+//! normaliser (`1/N`, or `1/(Σ m + ε)` for the masked means), so the shares' losses and
+//! gradients add up to the batch's; they are summed in shard order, and the orthogonal
+//! regulariser is added by shard 0 alone. One thread is the reference's arithmetic exactly.
 
 use rand::RngExt;
 use rand_distr::StandardNormal;
@@ -214,6 +220,24 @@ pub fn disc_loss_grad<T: Real>(
     w: &mut DiscWork<T>,
     grad: &mut Mlp<T>,
 ) -> DiscLoss<T> {
+    let inv_n = 1.0 / u.len() as f64;
+    disc_loss_grad_rows(d, expert_x, policy_x, u, pen, inv_n, w, grad)
+}
+
+/// [`disc_loss_grad`] of a share of the batch: every mean is a sum over these rows times
+/// `inv_n` (1 / the whole batch's rows), so the shares' losses and gradients add up to the
+/// batch's. The positive-unlabeled clip is on the whole batch's risk: one share only.
+#[allow(clippy::too_many_arguments)]
+fn disc_loss_grad_rows<T: Real>(
+    d: &Mlp<T>,
+    expert_x: &[T],
+    policy_x: &[T],
+    u: &[T],
+    pen: DiscObjective,
+    inv_n: f64,
+    w: &mut DiscWork<T>,
+    grad: &mut Mlp<T>,
+) -> DiscLoss<T> {
     let [d0, d1, d2, _] = d.dims;
     let n = u.len();
     let one = T::lit(1.0);
@@ -228,7 +252,7 @@ pub fn disc_loss_grad<T: Real>(
         }
     }
     disc_forward(d, &w.x, 3 * n, &mut w.h1, &mut w.h2, &mut w.out);
-    let inv_n = T::lit(1.0 / n as f64);
+    let inv_n = T::lit(inv_n);
     let mut loss = DiscLoss::default();
     // ∂L/∂logit per row (0 on GP rows: their value is not in the loss).
     let mut dout = std::mem::take(&mut w.dout);
@@ -643,6 +667,7 @@ pub struct CriticLoss<T> {
 /// Step 3: `L_Q` and its gradient for both critics (into `grads`, overwritten). `s, a, s2`
 /// are the SAC batch, `r` its rewards, `eps` the noise of `a′ ~ π(·|s′)`.
 #[allow(clippy::too_many_arguments)]
+#[cfg(feature = "oracle")]
 pub fn critic_loss_grad<T: Real>(
     q: &[Mlp<T>; 2],
     tgt_q: &[Mlp<T>; 2],
@@ -654,6 +679,30 @@ pub fn critic_loss_grad<T: Real>(
     eps: &[T],
     gamma: f64,
     alpha: T,
+    w: &mut SacWork<T>,
+    grads: &mut [Mlp<T>; 2],
+) -> CriticLoss<T> {
+    let inv_n = 1.0 / r.len() as f64;
+    critic_loss_grad_rows(
+        q, tgt_q, actor, s, a, s2, r, eps, gamma, alpha, inv_n, w, grads,
+    )
+}
+
+/// [`critic_loss_grad`] of a share of the batch, means taken with `inv_n` (as
+/// [`disc_loss_grad_rows`]).
+#[allow(clippy::too_many_arguments)]
+fn critic_loss_grad_rows<T: Real>(
+    q: &[Mlp<T>; 2],
+    tgt_q: &[Mlp<T>; 2],
+    actor: &Actor<T>,
+    s: &[T],
+    a: &[T],
+    s2: &[T],
+    r: &[T],
+    eps: &[T],
+    gamma: f64,
+    alpha: T,
+    inv_n: f64,
     w: &mut SacWork<T>,
     grads: &mut [Mlp<T>; 2],
 ) -> CriticLoss<T> {
@@ -677,7 +726,7 @@ pub fn critic_loss_grad<T: Real>(
     w.logp = logp;
     w.pi = Some(cache);
     concat_rows(&mut w.x, s, a, n, sd, ad);
-    let inv_n = T::lit(1.0 / n as f64);
+    let inv_n = T::lit(inv_n);
     let mut out = CriticLoss::default();
     for i in 0..n {
         out.reward += r[i];
@@ -715,6 +764,7 @@ pub struct ActorLoss<T> {
 /// Step 4: `L_π`, its gradient (into `grad`, overwritten) and `L_α`. `eps` is the noise of
 /// `a ~ π(·|s)`; the last column of `s` is the absorbing indicator.
 #[allow(clippy::too_many_arguments)]
+#[cfg(feature = "oracle")]
 pub fn actor_loss_grad<T: Real>(
     actor: &Actor<T>,
     q: &[Mlp<T>; 2],
@@ -723,6 +773,41 @@ pub fn actor_loss_grad<T: Real>(
     alpha: T,
     target_entropy: f64,
     orth_weight: f64,
+    w: &mut SacWork<T>,
+    grad: &mut Mlp<T>,
+) -> ActorLoss<T> {
+    let denom = mask_denom(s, actor.obs_dim());
+    let orth = Some(orth_weight);
+    actor_loss_grad_rows(actor, q, s, eps, alpha, target_entropy, orth, denom, w, grad)
+}
+
+/// `m_i = [row i of s is not absorbing]` (the last column of `s`, `sd` wide, is the flag).
+fn not_absorbing<T: Real>(s: &[T], sd: usize, i: usize) -> T {
+    if s[i * sd + sd - 1] == T::lit(0.0) {
+        T::lit(1.0)
+    } else {
+        T::lit(0.0)
+    }
+}
+
+/// `Σ m + ε` over the rows of `s`, the masked means' denominator.
+fn mask_denom<T: Real>(s: &[T], sd: usize) -> T {
+    (0..s.len() / sd).fold(T::lit(0.0), |acc, i| acc + not_absorbing(s, sd, i)) + T::lit(MASK_EPS)
+}
+
+/// [`actor_loss_grad`] of a share of the batch: `denom` is the whole batch's `Σ m + ε`, and
+/// `orth` the orthogonal regulariser's weight on the one share that adds it (`None`: not
+/// added, `orth_reg` 0).
+#[allow(clippy::too_many_arguments)]
+fn actor_loss_grad_rows<T: Real>(
+    actor: &Actor<T>,
+    q: &[Mlp<T>; 2],
+    s: &[T],
+    eps: &[T],
+    alpha: T,
+    target_entropy: f64,
+    orth: Option<f64>,
+    denom: T,
     w: &mut SacWork<T>,
     grad: &mut Mlp<T>,
 ) -> ActorLoss<T> {
@@ -738,16 +823,7 @@ pub fn actor_loss_grad<T: Real>(
     let ln = w.layer_norm;
     w.q[0].forward(&q[0], &w.x, n, ln);
     w.q[1].forward(&q[1], &w.x, n, ln);
-    let mask: Vec<T> = (0..n)
-        .map(|i| {
-            if s[i * sd + sd - 1] == T::lit(0.0) {
-                one
-            } else {
-                T::lit(0.0)
-            }
-        })
-        .collect();
-    let denom = mask.iter().fold(T::lit(0.0), |acc, &m| acc + m) + T::lit(MASK_EPS);
+    let mask: Vec<T> = (0..n).map(|i| not_absorbing(s, sd, i)).collect();
     let mut out = ActorLoss::default();
     // Row weights w_i = m_i / (Σ m + ε).
     for i in 0..n {
@@ -791,8 +867,10 @@ pub fn actor_loss_grad<T: Real>(
     }
     grad.data.fill(T::lit(0.0));
     cache.backward_trunk(actor, grad);
-    out.orth_reg = orth_reg(&actor.net, grad, T::lit(orth_weight), &mut w.scratch);
-    out.loss += T::lit(orth_weight) * out.orth_reg;
+    if let Some(orth_weight) = orth {
+        out.orth_reg = orth_reg(&actor.net, grad, T::lit(orth_weight), &mut w.scratch);
+        out.loss += T::lit(orth_weight) * out.orth_reg;
+    }
     w.pi = Some(cache);
     w.logp = logp;
     out
@@ -802,11 +880,26 @@ pub fn actor_loss_grad<T: Real>(
 /// `κ Σ m ‖tanh μ(s*) − a*‖² / (Σ m + ε)` over the expert batch, `m = [s* not absorbing]`
 /// (the mode action regressed onto the kept examples, as `bc_loss: mse`). Adds its gradient
 /// into `grad` and returns the unweighted value.
+#[cfg(feature = "oracle")]
 pub fn actor_bc_grad<T: Real>(
     actor: &Actor<T>,
     expert_s: &[T],
     expert_a: &[T],
     weight: f64,
+    cache: &mut Option<ActorCache<T>>,
+    grad: &mut Mlp<T>,
+) -> T {
+    let denom = mask_denom(expert_s, actor.obs_dim());
+    actor_bc_grad_rows(actor, expert_s, expert_a, weight, denom, cache, grad)
+}
+
+/// [`actor_bc_grad`] of a share of the expert batch, `denom` the whole batch's `Σ m + ε`.
+fn actor_bc_grad_rows<T: Real>(
+    actor: &Actor<T>,
+    expert_s: &[T],
+    expert_a: &[T],
+    weight: f64,
+    denom: T,
     cache: &mut Option<ActorCache<T>>,
     grad: &mut Mlp<T>,
 ) -> T {
@@ -820,17 +913,9 @@ pub fn actor_bc_grad<T: Real>(
     c.s.copy_from_slice(&expert_s[..n * sd]);
     c.eps.fill(T::lit(0.0));
     c.forward(actor);
-    let m = |i: usize| {
-        if expert_s[i * sd + sd - 1] == T::lit(0.0) {
-            one
-        } else {
-            T::lit(0.0)
-        }
-    };
-    let denom = (0..n).fold(T::lit(0.0), |acc, i| acc + m(i)) + T::lit(MASK_EPS);
     let mut value = T::lit(0.0);
     for i in 0..n {
-        let wi = m(i) / denom;
+        let wi = not_absorbing(expert_s, sd, i) / denom;
         for j in 0..ad {
             let a = c.a[i * ad + j];
             let r = a - expert_a[i * ad + j];
@@ -918,6 +1003,19 @@ pub struct DacState {
 /// Work buffers of the DAC update (not state; rebuilt after deserialising).
 #[derive(Clone, Debug, Default)]
 pub struct DacWork {
+    /// One per thread ([`DacCtx::threads`]); shard `k` takes the `k`-th contiguous share of
+    /// the batch's rows.
+    shards: Vec<ShardWork>,
+    u: Vec<f32>,
+    eps_next: Vec<f32>,
+    eps: Vec<f32>,
+    backup: Option<Box<DacState>>,
+    prof: Prof,
+}
+
+/// One shard's buffers and its share of each gradient.
+#[derive(Clone, Debug, Default)]
+struct ShardWork {
     disc: DiscWork<f32>,
     sac: SacWork<f32>,
     g_disc: Option<Mlp<f32>>,
@@ -925,13 +1023,57 @@ pub struct DacWork {
     g_pi: Option<Mlp<f32>>,
     x_expert: Vec<f32>,
     x_policy: Vec<f32>,
-    u: Vec<f32>,
-    eps_next: Vec<f32>,
-    eps: Vec<f32>,
     reward: Vec<f32>,
     bc: Option<ActorCache<f32>>,
-    backup: Option<Box<DacState>>,
-    prof: Prof,
+}
+
+/// Row range of shard `k` of `t` over `n` rows (the first `n % t` shards take one more).
+fn share(n: usize, t: usize, k: usize) -> std::ops::Range<usize> {
+    let (q, r) = (n / t, n % t);
+    let start = k * q + k.min(r);
+    start..start + q + usize::from(k < r)
+}
+
+/// `f(k, shard k)` for every shard, shard 0 on this thread and the others on scoped threads;
+/// the results in shard order. One shard runs inline (no thread is started).
+fn for_shards<R: Send>(
+    shards: &mut [ShardWork],
+    f: impl Fn(usize, &mut ShardWork) -> R + Sync,
+) -> Vec<R> {
+    let Some((first, rest)) = shards.split_first_mut() else {
+        return Vec::new();
+    };
+    if rest.is_empty() {
+        return vec![f(0, first)];
+    }
+    std::thread::scope(|sc| {
+        let f = &f;
+        let handles: Vec<_> = rest
+            .iter_mut()
+            .enumerate()
+            .map(|(k, w)| sc.spawn(move || f(k + 1, w)))
+            .collect();
+        let mut out = vec![f(0, first)];
+        for h in handles {
+            match h.join() {
+                Ok(r) => out.push(r),
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        }
+        out
+    })
+}
+
+/// Adds every later shard's gradient into shard 0's, in shard order.
+fn sum_into_first(shards: &mut [ShardWork], grad: impl Fn(&mut ShardWork) -> &mut [f32]) {
+    if let Some((first, rest)) = shards.split_first_mut() {
+        let dst = grad(first);
+        for w in rest {
+            for (d, g) in dst.iter_mut().zip(grad(w).iter()) {
+                *d += *g;
+            }
+        }
+    }
 }
 
 impl DacWork {
@@ -951,6 +1093,9 @@ pub struct DacCtx<'a> {
     pub actor_opt: &'a mut Adam,
     pub rng: &'a mut Pcg64,
     pub step: u64,
+    /// Threads (shards of the batch) of the update: 1 is the reference's arithmetic; more
+    /// sum the shards' gradients, so results are deterministic per count, not across counts.
+    pub threads: usize,
 }
 
 /// The scalar part of [`DacCtx`].
@@ -1221,6 +1366,7 @@ impl DacState {
             actor_opt,
             rng: _,
             step,
+            threads,
         } = ctx;
         let knobs = Knobs {
             params,
@@ -1232,6 +1378,24 @@ impl DacState {
         let (sd, ad) = (actor.obs_dim(), actor.act_dim);
         let d0 = sd + ad;
         let n = batch.expert_a.len() / ad;
+        let m = batch.sac_a.len() / ad;
+        if threads == 0 || threads > 64 {
+            return Err(CoreError::Config {
+                field: "threads",
+                why: format!("must be in 1..=64, got {threads}"),
+            });
+        }
+        if threads > 1 && params.disc_pu_prior != 0.0 {
+            return Err(CoreError::Config {
+                field: "threads",
+                why: "dac.disc_pu_prior clips the whole batch's risk, so its update runs on \
+                      one thread"
+                    .into(),
+            });
+        }
+        // Every shard needs a row of both batches.
+        let shards = threads.min(n).min(m).max(1);
+        work.shards.resize_with(shards, ShardWork::default);
         let mut clock = Clock::start();
         match work.backup.as_deref_mut() {
             Some(b) if b.disc.dims == self.disc.dims && b.q[0].dims == self.q[0].dims => {
@@ -1268,43 +1432,61 @@ impl DacState {
         let (p, step) = (ctx.params, ctx.step);
         let clock = &mut Clock::start();
         let mut stats = DacStats::default();
+        let t = work.shards.len();
+        let m = batch.sac_a.len() / ad;
+        let (inv_n, inv_m) = (1.0 / n as f64, 1.0 / m as f64);
+        let (u, eps_next, eps) = (&work.u, &work.eps_next, &work.eps);
         // 1. Discriminator.
-        work.x_expert.resize(n * d0, 0.0);
-        work.x_policy.resize(n * d0, 0.0);
-        concat_rows(
-            &mut work.x_expert,
-            batch.expert_s,
-            batch.expert_a,
-            n,
-            sd,
-            ad,
-        );
-        concat_rows(
-            &mut work.x_policy,
-            batch.policy_s,
-            batch.policy_a,
-            n,
-            sd,
-            ad,
-        );
-        let g_disc = work
-            .g_disc
-            .get_or_insert_with(|| Mlp::zeros(self.disc.dims, true));
         let pen = DiscObjective {
             gp_weight: p.disc_gp_weight,
             state_slope_weight: p.disc_state_slope_weight,
             state_dims: sd,
             pu_prior: p.disc_pu_prior,
         };
-        let dl = disc_loss_grad(
-            &self.disc,
-            &work.x_expert,
-            &work.x_policy,
-            &work.u,
-            pen,
-            &mut work.disc,
-            g_disc,
-        );
+        let disc = &self.disc;
+        let parts = for_shards(&mut work.shards, |k, w| {
+            let r = share(n, t, k);
+            let rows = r.len();
+            w.x_expert.resize(rows * d0, 0.0);
+            w.x_policy.resize(rows * d0, 0.0);
+            let (s0, a0) = (r.start * sd, r.start * ad);
+            concat_rows(
+                &mut w.x_expert,
+                &batch.expert_s[s0..],
+                &batch.expert_a[a0..],
+                rows,
+                sd,
+                ad,
+            );
+            concat_rows(
+                &mut w.x_policy,
+                &batch.policy_s[s0..],
+                &batch.policy_a[a0..],
+                rows,
+                sd,
+                ad,
+            );
+            let g = w.g_disc.get_or_insert_with(|| Mlp::zeros(disc.dims, true));
+            disc_loss_grad_rows(
+                disc,
+                &w.x_expert,
+                &w.x_policy,
+                &u[r],
+                pen,
+                inv_n,
+                &mut w.disc,
+                g,
+            )
+        });
+        let dl = sum_parts(parts, |x, y| DiscLoss {
+            gan: x.gan + y.gan,
+            pu_negative_risk: x.pu_negative_risk + y.pu_negative_risk,
+            gp: x.gp + y.gp,
+            expert_logit: x.expert_logit + y.expert_logit,
+            policy_logit: x.policy_logit + y.policy_logit,
+            state_slope: x.state_slope + y.state_slope,
+        });
+        sum_into_first(&mut work.shards, |w| grad_of(&mut w.g_disc));
         stats.disc_loss = dl.gan;
         stats.disc_gp = dl.gp;
         stats.disc_state_slope = dl.state_slope;
@@ -1313,57 +1495,76 @@ impl DacState {
         check_value(dl.gan, step, "loss term disc_loss")?;
         check_value(dl.gp, step, "loss term disc_gp")?;
         check_value(dl.state_slope, step, "loss term state_slope")?;
+        let g_disc = first_grad(&work.shards, |w| w.g_disc.as_ref())?;
         check_net(g_disc, step, "gradient of disc_loss wrt disc")?;
         work.prof.lap(Phase::DacDisc, clock);
         self.disc_opt.step(&mut self.disc.data, &g_disc.data);
         work.prof.lap(Phase::DacAdamPolyak, clock);
 
         // 2. Rewards from the updated discriminator.
-        self.logit_into(
-            batch.sac_s,
-            batch.sac_a,
-            ad,
-            &mut work.disc,
-            &mut work.reward,
-        );
-        if p.reward != DacReward::Logit {
-            for r in &mut work.reward {
-                *r = p.reward.of_logit(*r);
+        let this = &*self;
+        for_shards(&mut work.shards, |k, w| {
+            let r = share(m, t, k);
+            this.logit_into(
+                &batch.sac_s[r.start * sd..r.end * sd],
+                &batch.sac_a[r.start * ad..r.end * ad],
+                ad,
+                &mut w.disc,
+                &mut w.reward,
+            );
+            if p.reward != DacReward::Logit {
+                for x in &mut w.reward {
+                    *x = p.reward.of_logit(*x);
+                }
             }
-        }
-
+        });
         work.prof.lap(Phase::DacReward, clock);
 
         // 3. Critics.
         let alpha = self.alpha();
-        work.sac.layer_norm = p.critic_layer_norm;
-        let g_q = work.g_q.get_or_insert_with(|| {
-            [
-                Mlp::zeros(self.q[0].dims, true),
-                Mlp::zeros(self.q[1].dims, true),
-            ]
+        let actor_ref = &*actor;
+        let parts = for_shards(&mut work.shards, |k, w| {
+            let r = share(m, t, k);
+            let (s0, s1, a0, a1) = (r.start * sd, r.end * sd, r.start * ad, r.end * ad);
+            w.sac.layer_norm = p.critic_layer_norm;
+            let g_q = w
+                .g_q
+                .get_or_insert_with(|| std::array::from_fn(|k| Mlp::zeros(this.q[k].dims, true)));
+            critic_loss_grad_rows(
+                &this.q,
+                &this.tgt_q,
+                actor_ref,
+                &batch.sac_s[s0..s1],
+                &batch.sac_a[a0..a1],
+                &batch.sac_s2[s0..s1],
+                &w.reward,
+                &eps_next[a0..a1],
+                ctx.gamma,
+                alpha,
+                inv_m,
+                &mut w.sac,
+                g_q,
+            )
         });
-        let cl = critic_loss_grad(
-            &self.q,
-            &self.tgt_q,
-            actor,
-            batch.sac_s,
-            batch.sac_a,
-            batch.sac_s2,
-            &work.reward,
-            &work.eps_next,
-            ctx.gamma,
-            alpha,
-            &mut work.sac,
-            g_q,
-        );
+        let cl = sum_parts(parts, |x, y| CriticLoss {
+            loss: x.loss + y.loss,
+            reward: x.reward + y.reward,
+            q: x.q + y.q,
+        });
+        for k in 0..2 {
+            sum_into_first(&mut work.shards, |w| match &mut w.g_q {
+                Some(g) => &mut g[k].data,
+                None => &mut [],
+            });
+        }
         stats.critic_loss = cl.loss;
         stats.q_mean = cl.q;
         stats.reward_mean = cl.reward;
         stats.alpha = alpha;
         check_value(cl.loss, step, "loss term critic_loss")?;
-        for k in 0..2 {
-            check_net(&g_q[k], step, "gradient of critic_loss wrt q")?;
+        let g_q = first_grad(&work.shards, |w| w.g_q.as_ref())?;
+        for g in g_q {
+            check_net(g, step, "gradient of critic_loss wrt q")?;
         }
         work.prof.lap(Phase::DacCritic, clock);
         for k in 0..2 {
@@ -1375,38 +1576,61 @@ impl DacState {
         // 4. Actor and temperature, every `actor_update_freq` critic steps.
         if self.critic_steps.is_multiple_of(p.actor_update_freq as u64) {
             let target_entropy = p.target_entropy.unwrap_or(-(ad as f64));
-            let g_pi = work
-                .g_pi
-                .get_or_insert_with(|| Mlp::zeros(actor.net.dims, true));
-            let al = actor_loss_grad(
-                actor,
-                &self.q,
-                batch.sac_s,
-                &work.eps,
-                alpha,
-                target_entropy,
-                ctx.orth_weight,
-                &mut work.sac,
-                g_pi,
-            );
+            let denom = mask_denom(batch.sac_s, sd);
+            let bc_denom = mask_denom(batch.expert_s, sd);
+            let (this, actor_ref) = (&*self, &*actor);
+            let parts = for_shards(&mut work.shards, |k, w| {
+                let r = share(m, t, k);
+                let g_pi = w
+                    .g_pi
+                    .get_or_insert_with(|| Mlp::zeros(actor_ref.net.dims, true));
+                let al = actor_loss_grad_rows(
+                    actor_ref,
+                    &this.q,
+                    &batch.sac_s[r.start * sd..r.end * sd],
+                    &eps[r.start * ad..r.end * ad],
+                    alpha,
+                    target_entropy,
+                    (k == 0).then_some(ctx.orth_weight),
+                    denom,
+                    &mut w.sac,
+                    g_pi,
+                );
+                let bc = (p.bc_weight != 0.0).then(|| {
+                    let r = share(n, t, k);
+                    actor_bc_grad_rows(
+                        actor_ref,
+                        &batch.expert_s[r.start * sd..r.end * sd],
+                        &batch.expert_a[r.start * ad..r.end * ad],
+                        p.bc_weight,
+                        bc_denom,
+                        &mut w.bc,
+                        g_pi,
+                    )
+                });
+                (al, bc)
+            });
+            let (al, bc) = sum_parts(parts, |(x, bx), (y, by)| {
+                let al = ActorLoss {
+                    loss: x.loss + y.loss,
+                    orth_reg: x.orth_reg + y.orth_reg,
+                    alpha_loss: x.alpha_loss + y.alpha_loss,
+                    entropy: x.entropy + y.entropy,
+                };
+                (al, bx.zip(by).map(|(bx, by)| bx + by))
+            });
+            sum_into_first(&mut work.shards, |w| grad_of(&mut w.g_pi));
             stats.alpha_loss = al.alpha_loss;
             stats.entropy = al.entropy;
             let mut pi_loss = al.loss;
-            if p.bc_weight != 0.0 {
-                let bc = actor_bc_grad(
-                    actor,
-                    batch.expert_s,
-                    batch.expert_a,
-                    p.bc_weight,
-                    &mut work.bc,
-                    g_pi,
-                );
+            if let Some(bc) = bc {
                 check_value(bc, step, "loss term bc")?;
                 stats.bc = Some(bc);
                 pi_loss += p.bc_weight as f32 * bc;
             }
             check_value(al.loss, step, "loss term pi_loss")?;
             check_value(al.alpha_loss, step, "loss term alpha_loss")?;
+            let g_pi = first_grad(&work.shards, |w| w.g_pi.as_ref())?;
             check_net(g_pi, step, "gradient of pi_loss wrt pi")?;
             work.prof.lap(Phase::DacActor, clock);
             actor_opt.step(&mut actor.net.data, &g_pi.data);
@@ -1428,6 +1652,35 @@ impl DacState {
     }
 }
 
+/// The shards' values summed in shard order (one shard: its value as it is).
+fn sum_parts<R>(parts: Vec<R>, add: impl Fn(R, R) -> R) -> R
+where
+    R: Default,
+{
+    let mut it = parts.into_iter();
+    let first = it.next().unwrap_or_default();
+    it.fold(first, add)
+}
+
+/// A shard's gradient buffer as a slice (empty before it is built).
+fn grad_of(g: &mut Option<Mlp<f32>>) -> &mut [f32] {
+    match g {
+        Some(g) => &mut g.data,
+        None => &mut [],
+    }
+}
+
+/// Shard 0's gradient (after [`sum_into_first`], the batch's).
+fn first_grad<'a, G>(
+    shards: &'a [ShardWork],
+    g: impl Fn(&'a ShardWork) -> Option<&'a G>,
+) -> Result<&'a G, CoreError> {
+    shards.first().and_then(g).ok_or_else(|| CoreError::Config {
+        field: "threads",
+        why: "the DAC update has no shard".into(),
+    })
+}
+
 /// One non-finite check for every network: the message names the tensor, as the learner's.
 fn check_net(m: &Mlp<f32>, step: u64, what: &str) -> Result<(), CoreError> {
     check_finite(&m.data, step, |i| format!("{what}.{}", m.tensor_name(i)))
@@ -1441,5 +1694,149 @@ fn check_value(v: f32, step: u64, what: &str) -> Result<(), CoreError> {
             step,
             what: what.to_string(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The shards' shares of each loss add up to the whole batch's (f64, odd sizes, shards of
+    //! unequal length): what makes `threads` > 1 the same update up to summation order.
+    use super::*;
+    use rand::SeedableRng;
+
+    const S: usize = 5; // the absorbing flag included
+    const A: usize = 2;
+    const N: usize = 7;
+
+    fn net(rng: &mut Pcg64, dims: [usize; 4]) -> Mlp<f64> {
+        let mut m = Mlp::zeros(dims, true);
+        for x in &mut m.data {
+            *x = 0.4 * rng.sample::<f64, _>(StandardNormal);
+        }
+        m
+    }
+
+    fn normal(rng: &mut Pcg64, n: usize) -> Vec<f64> {
+        (0..n).map(|_| rng.sample(StandardNormal)).collect()
+    }
+
+    /// States whose last column is the absorbing flag, set on rows 1 and 4.
+    fn states(rng: &mut Pcg64) -> Vec<f64> {
+        let mut s = normal(rng, N * S);
+        for i in 0..N {
+            s[i * S + S - 1] = if i == 1 || i == 4 { 1.0 } else { 0.0 };
+        }
+        s
+    }
+
+    fn close(what: &str, a: &[f64], b: &[f64]) {
+        assert_eq!(a.len(), b.len(), "{what}");
+        assert!(a.iter().any(|&x| x != 0.0), "{what}: all zero, nothing checked");
+        for (i, (x, y)) in a.iter().zip(b).enumerate() {
+            assert!((x - y).abs() <= 1e-12 * (1.0 + x.abs()), "{what}[{i}]: {x} vs {y}");
+        }
+    }
+
+    #[test]
+    fn shares_cover_the_rows_once() {
+        for (n, t) in [(7, 1), (7, 2), (7, 3), (256, 2), (5, 5)] {
+            let rs: Vec<_> = (0..t).map(|k| share(n, t, k)).collect();
+            assert_eq!(rs[0].start, 0);
+            assert_eq!(rs[t - 1].end, n);
+            for w in rs.windows(2) {
+                assert_eq!(w[0].end, w[1].start);
+            }
+            assert!(rs.iter().all(|r| r.len() >= n / t && r.len() <= n / t + 1));
+        }
+    }
+
+    #[test]
+    fn shard_losses_and_gradients_sum_to_the_batch() {
+        let mut rng = Pcg64::seed_from_u64(3);
+        let d0 = S + A;
+        let actor = Actor {
+            net: net(&mut rng, [S, 9, 9, 2 * A]),
+            act_dim: A,
+            log_std_min: -5.0,
+            log_std_max: 2.0,
+        };
+        let disc = net(&mut rng, [d0, 6, 8, 1]);
+        let q = [net(&mut rng, [d0, 9, 9, 1]), net(&mut rng, [d0, 9, 9, 1])];
+        let tgt = [net(&mut rng, [d0, 9, 9, 1]), net(&mut rng, [d0, 9, 9, 1])];
+        let (xe, xp) = (normal(&mut rng, N * d0), normal(&mut rng, N * d0));
+        let u: Vec<f64> = (0..N).map(|_| rng.random::<f64>()).collect();
+        let (s, s2) = (states(&mut rng), states(&mut rng));
+        let a: Vec<f64> = normal(&mut rng, N * A).iter().map(|x| x.tanh()).collect();
+        let (r, eps) = (normal(&mut rng, N), normal(&mut rng, N * A));
+        let pen = DiscObjective {
+            gp_weight: 10.0,
+            state_slope_weight: 3.0,
+            state_dims: S,
+            pu_prior: 0.0,
+        };
+        let inv_n = 1.0 / N as f64;
+        let (denom, alpha) = (mask_denom(&s, S), 0.3);
+        let run = |rows: std::ops::Range<usize>, orth: Option<f64>, ln: bool| {
+            let (x, y, z) = (rows.start, rows.end, rows.len());
+            let mut g_d = Mlp::zeros(disc.dims, true);
+            let dl = disc_loss_grad_rows(
+                &disc,
+                &xe[x * d0..y * d0],
+                &xp[x * d0..y * d0],
+                &u[x..y],
+                pen,
+                inv_n,
+                &mut DiscWork::default(),
+                &mut g_d,
+            );
+            let mut sac = SacWork {
+                layer_norm: ln,
+                ..SacWork::default()
+            };
+            let mut g_q = [Mlp::zeros(q[0].dims, true), Mlp::zeros(q[1].dims, true)];
+            let (sr, ar) = (&s[x * S..y * S], &a[x * A..y * A]);
+            let cl = critic_loss_grad_rows(
+                &q,
+                &tgt,
+                &actor,
+                sr,
+                ar,
+                &s2[x * S..y * S],
+                &r[x..y],
+                &eps[x * A..y * A],
+                0.99,
+                alpha,
+                inv_n,
+                &mut sac,
+                &mut g_q,
+            );
+            let mut g_pi = Mlp::zeros(actor.net.dims, true);
+            let e = &eps[x * A..y * A];
+            let al = actor_loss_grad_rows(&actor, &q, sr, e, alpha, -2.0, orth, denom, &mut sac, &mut g_pi);
+            let bc = actor_bc_grad_rows(&actor, sr, ar, 0.7, denom, &mut None, &mut g_pi);
+            assert_eq!(z * A, ar.len());
+            let losses = [
+                dl.gan, dl.gp, dl.state_slope, dl.expert_logit, dl.policy_logit, cl.loss,
+                cl.reward, cl.q, al.loss, al.orth_reg, al.alpha_loss, al.entropy, bc,
+            ];
+            let mut grads = g_d.data;
+            grads.extend(g_q.iter().flat_map(|g| g.data.iter().copied()));
+            grads.extend(g_pi.data);
+            (losses.to_vec(), grads)
+        };
+        for ln in [false, true] {
+            let (whole_l, whole_g) = run(0..N, Some(0.1), ln);
+            assert!(whole_l[9] > 0.0, "the orthogonal term must be in the check");
+            for t in [2, 3] {
+                let (mut l, mut g) = (vec![0.0; whole_l.len()], vec![0.0; whole_g.len()]);
+                for k in 0..t {
+                    let (lk, gk) = run(share(N, t, k), (k == 0).then_some(0.1), ln);
+                    l.iter_mut().zip(&lk).for_each(|(x, y)| *x += y);
+                    g.iter_mut().zip(&gk).for_each(|(x, y)| *x += y);
+                }
+                close(&format!("losses, {t} shards, ln {ln}"), &whole_l, &l);
+                close(&format!("gradients, {t} shards, ln {ln}"), &whole_g, &g);
+            }
+        }
     }
 }

@@ -670,6 +670,7 @@ pub fn run_dac_update(case: &DacCase) -> Result<BTreeMap<String, Array>, CoreErr
         actor_opt: &mut actor_opt,
         rng: &mut rng,
         step: 1,
+        threads: 1,
     };
     let stats = st.update_with_noise(ctx, &batch, &noise, &mut DacWork::default())?;
     if rng != rng_before {

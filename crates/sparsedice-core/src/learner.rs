@@ -786,6 +786,7 @@ impl Learner {
             actor_opt: &mut self.pi_opt,
             rng: &mut self.rng,
             step,
+            threads: self.hp.threads,
         };
         let db = DacBatch {
             expert_s: batch.expert_s,

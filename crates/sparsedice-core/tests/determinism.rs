@@ -7,9 +7,7 @@ use support::*;
 #[test]
 fn same_seed_same_bits_every_algo() {
     for algo in [Algo::Bc, Algo::ValueDice, Algo::SparseDice, Algo::Dac] {
-        // DAC's update runs on one thread (other counts are refused).
-        let counts: &[usize] = if algo == Algo::Dac { &[1] } else { &[1, 2] };
-        for &threads in counts {
+        for threads in [1, 2] {
             let hp = sparsedice_core::HyperParams { threads, ..hp() };
             let mut a = learner(algo, &hp, 42);
             let mut b = learner(algo, &hp, 42);
@@ -90,6 +88,47 @@ fn thread_counts_agree_to_rounding() {
     assert_eq!(s1.grad_penalty.to_bits(), s2.grad_penalty.to_bits());
     for (x, y) in one.nu().data.iter().zip(&two.nu().data) {
         assert!((x - y).abs() <= 1e-5 * (1.0 + x.abs()), "{x} vs {y}");
+    }
+}
+
+#[test]
+fn dac_thread_counts_agree_to_rounding() {
+    // Shards add up their rows' shares of each mean, so the counts differ by summation order.
+    let d = Data::new(0);
+    let hp1 = hp();
+    let mut one = learner(Algo::Dac, &hp1, 9);
+    let s1 = one.update(&d.batch()).expect("update");
+    for threads in [2, 3] {
+        let hp = sparsedice_core::HyperParams { threads, ..hp() };
+        let mut many = learner(Algo::Dac, &hp, 9);
+        let s = many.update(&d.batch()).expect("update");
+        let (a, b) = (s1.dac.expect("dac stats"), s.dac.expect("dac stats"));
+        for (x, y) in a.values().iter().zip(b.values()) {
+            assert!(
+                (x - y).abs() <= 1e-4 * (1.0 + x.abs()),
+                "{threads}: {x} vs {y}"
+            );
+        }
+        let (p1, p) = (params(&one), params(&many));
+        assert_ne!(
+            p1,
+            params(&learner(Algo::Dac, &hp1, 9)),
+            "the update must move them"
+        );
+        let mut moved = 0;
+        for (x, y) in p1.iter().zip(&p) {
+            let (x, y) = (f32::from_bits(*x), f32::from_bits(*y));
+            assert!(
+                (x - y).abs() <= 1e-5 * (1.0 + x.abs()),
+                "{threads}: {x} vs {y}"
+            );
+            moved += usize::from(x != y);
+        }
+        // Summation order shows in the last bits somewhere, or the threads did not run.
+        assert!(
+            moved > 0,
+            "{threads} threads gave the one-thread bits exactly"
+        );
     }
 }
 

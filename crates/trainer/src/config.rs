@@ -488,8 +488,8 @@ mod tests {
                 "dac.alpha_init",
             ),
             (
-                "algo: dac\nlearner: {threads: 2}",
-                "the DAC update runs on one thread",
+                "algo: dac\nlearner: {threads: 2, dac: {disc_pu_prior: 0.5}}",
+                "dac.disc_pu_prior clips the whole batch's risk",
             ),
             ("algo: dac\nlearner: {dac: {disc_lr: -1}}", "dac.disc_lr"),
             (
