@@ -122,7 +122,8 @@ fn fmt_tick(v: f64, thousands: bool) -> String {
         format!("{}k", v / 1e3)
     } else {
         // Ticks are multiples of 1, 2 or 5 × 10^k: round away float noise (0.6000000000000001).
-        let v = (v * 1e9).round() / 1e9;
+        // `+ 0.0` turns the −0 of a rounded tiny negative into 0 (it printed as "-0").
+        let v = (v * 1e9).round() / 1e9 + 0.0;
         format!("{v}")
     }
 }
@@ -383,6 +384,10 @@ mod tests {
     #[test]
     fn ticks_are_round() {
         assert_eq!(fmt_tick(3.0 * 0.2, true), "0.6");
+        // A zero tick reached from below (e.g. -5 * 1000 + 5000 with float noise) is "0".
+        assert_eq!(fmt_tick(-1e-12, false), "0");
+        assert_eq!(fmt_tick(-0.0, true), "0");
+        assert_eq!(fmt_tick(-1000.0, false), "-1000");
         assert_eq!(tick_step(4000.0), 1000.0);
         assert_eq!(tick_step(35000.0), 10000.0);
         assert_eq!(tick_step(9.0), 2.0);

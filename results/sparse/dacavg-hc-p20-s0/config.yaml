@@ -14,7 +14,7 @@ sampler:
 normalize_with: kept
 normalize_std_floor: 0.0
 normalize_drop_constant: false
-max_env_steps: 10000
+max_env_steps: 100000
 updates_per_step: 5
 random_steps: 2000
 start_training: 1000
@@ -25,7 +25,8 @@ absorbing_per_episode: 10
 replay_capacity: null
 eval_interval: 1000
 eval_episodes: 10
-checkpoint_interval: 2000
+checkpoint_interval: 10000
+checkpoint_keep_interval: 0
 policy_interval: 0
 run_dir: null
 out_dir: runs
@@ -78,3 +79,4 @@ learner:
     critic_layer_norm: true
   disc_ratio: null
   actor_avg_rate: 0.0002
+  actor_avg_window: 0
